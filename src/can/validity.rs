@@ -22,6 +22,8 @@
 //! - A frozen counter (the same value again and again) is a stream of repeats, each one an
 //!   error, so it trips after `trip_level / error_cost + 1` frames.
 //! - Before the first good frame the stream is invalid.
+//! - Time never runs backwards: the last-good-frame time only ever advances, so a frame
+//!   stamped earlier than the previous good one (a clock step) cannot make the stream stale.
 //!
 //! Defaults (`RxConfig::new`): `stale_cycles` 3, `error_cost` 5, `trip_level` 10,
 //! `recover_level` 0, `bucket_cap` 50. At 100 Hz: three consecutive bad frames trip it (30 ms),
@@ -184,7 +186,9 @@ impl RxMonitor {
                 self.bucket = self.bucket.saturating_sub(1);
                 self.seen_good = true;
                 self.stale = false;
-                self.reference_ns = Some(t_ns);
+                // Never backwards: a frame whose time was back-dated (a wall-clock step while
+                // it was in flight) must not make the stream look older than it is.
+                self.reference_ns = Some(self.reference_ns.map_or(t_ns, |r| r.max(t_ns)));
             }
             _ => {
                 match event {
@@ -373,6 +377,23 @@ mod tests {
             m.observe(200 * MS + i * 10 * MS, &ok(((9 + i) % 16) as u8));
         }
         assert!(m.is_valid());
+    }
+
+    #[test]
+    fn a_back_dated_frame_never_moves_the_reference_backwards() {
+        let mut m = mon();
+        for i in 0..=10u64 {
+            m.observe(i * 10 * MS, &ok(i as u8));
+        }
+        assert!(m.tick(105 * MS));
+        // The next frame arrives on time but carries a time 30 ms before the previous good
+        // frame's (a wall-clock step while it was in flight): still one good frame.
+        assert_eq!(m.observe(70 * MS, &ok(11)), RxEvent::Ok);
+        assert!(
+            m.tick(105 * MS),
+            "the last good frame is still the one at 100 ms, 5 ms ago: not stale"
+        );
+        assert!(m.tick(130 * MS) && !m.tick(130 * MS + 1), "stale 30 ms after 100 ms");
     }
 
     #[test]

@@ -366,20 +366,10 @@ fn drain(ev_rx: &Receiver<Event>, lp: &mut ControlLoop, state: &mut LoopState) {
     }
 }
 
-/// Kernel receive times are CLOCK_REALTIME; the loop runs on CLOCK_MONOTONIC. Shift each
-/// kernel timestamp by the offset between the two clocks sampled now, which keeps the kernel's
-/// queueing-delay information while making staleness immune to wall-clock steps.
+/// Kernel receive times are CLOCK_REALTIME; the loop runs on CLOCK_MONOTONIC (see
+/// [`clock::RxTimeline`] for how a wall-clock step is kept out of the loop's time).
 fn to_monotonic(t_real_ns: u64) -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: valid timespec; CLOCK_REALTIME always exists.
-    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
-    let real_now = ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64;
-    let mono_now = clock::now_ns();
-    let age = real_now.saturating_sub(t_real_ns);
-    mono_now.saturating_sub(age)
+    clock::rx_to_monotonic(t_real_ns)
 }
 
 fn spawn_rx<R: BusRx>(
