@@ -393,7 +393,10 @@ mod tests {
             m.tick(105 * MS),
             "the last good frame is still the one at 100 ms, 5 ms ago: not stale"
         );
-        assert!(m.tick(130 * MS) && !m.tick(130 * MS + 1), "stale 30 ms after 100 ms");
+        assert!(
+            m.tick(130 * MS) && !m.tick(130 * MS + 1),
+            "stale 30 ms after 100 ms"
+        );
     }
 
     #[test]

@@ -2,6 +2,13 @@
 //! consumes, each stream's validity (CRC, counter, length, range, staleness via
 //! [`RxMonitor`]), the driver's cruise requests as edges, and foreign senders on imcd's own
 //! command ID. Pure: frames and time are passed in, nothing is allocated per frame.
+//!
+//! Engaging needs a good frame (CRC, length, range and counter). Cancel and the brake pedal,
+//! the requests to stop controlling, are taken from any frame whose CRC and length are right,
+//! even when its counter shows a frame was lost before it or is a repeat: acting on them is the
+//! safe direction, and a lost frame must not lose the driver's cancel. Both are also latched
+//! until the next snapshot, so a press released before the tick (CANCEL then NONE, a brake
+//! tap) is still seen once.
 
 use crate::can::{
     Dbc, DecodeError, DecodeInfo, MessageCodec, Received, RxConfig, RxEvent, RxMonitor, RxStats,
@@ -10,8 +17,10 @@ use crate::safety::InputValidity;
 
 use super::signals;
 
-/// Which measurement is the controlled speed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which measurement is the controlled speed (`bus.speed_source`); its message is also the
+/// frame the frame-triggered loop steps on ([`BusInputs::is_trigger`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum SpeedSource {
     /// VEHICLE_DYNAMICS.VEHICLE_SPEED (the vehicle's reference speed).
     VehicleSpeed,
@@ -132,6 +141,15 @@ impl Stream {
     }
 }
 
+/// True when the frame's CRC and length were right, so the decode scratch holds what it said
+/// (even if its counter or a range check made it a bad frame of the stream).
+fn intact(ev: RxEvent) -> bool {
+    matches!(
+        ev,
+        RxEvent::Ok | RxEvent::Range(_) | RxEvent::CounterRepeat | RxEvent::CounterJump { .. }
+    )
+}
+
 /// Which stream a frame belonged to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FrameRole {
@@ -156,13 +174,15 @@ pub struct Snapshot {
     pub slip_ratio: f64,
     /// Longitudinal acceleration, m/s^2.
     pub long_accel_mps2: f64,
-    /// The brake pedal is pressed.
+    /// The brake pedal is pressed (in the latest good frame), or was pressed in any CRC-good
+    /// frame since the last tick.
     pub brake_pedal: bool,
     /// Combined validity of the streams imcd depends on.
     pub validity: InputValidity,
     /// A fresh engage (or set-speed) request with its set speed, m/s, since the last tick.
     pub engage_request: Option<f64>,
-    /// The driver asks to cancel.
+    /// The driver asks to cancel: the latest good cruise frame says CANCEL (while the stream
+    /// is valid), or a CRC-good cruise frame said so since the last tick.
     pub cancel_request: bool,
     /// The set speed of the latest good cruise frame, m/s.
     pub set_speed_mps: f64,
@@ -189,6 +209,10 @@ pub struct BusInputs {
     prev_request: f64,
     prev_set: f64,
     pending_engage: Option<f64>,
+    /// A CRC-good cruise frame said CANCEL since the last snapshot.
+    pending_cancel: bool,
+    /// A CRC-good dynamics frame said the brake is pressed since the last snapshot.
+    pending_brake: bool,
     foreign: bool,
     foreign_frames: u64,
 }
@@ -224,6 +248,8 @@ impl BusInputs {
             prev_request: f64::NAN,
             prev_set: f64::NAN,
             pending_engage: None,
+            pending_cancel: false,
+            pending_brake: false,
             foreign: false,
             foreign_frames: 0,
         })
@@ -253,11 +279,23 @@ impl BusInputs {
             self.wheels.observe(rx);
             FrameRole::WheelSpeeds
         } else if matches(&self.dynamics.codec) {
-            self.dynamics.observe(rx);
+            let ev = self.dynamics.observe(rx);
+            if intact(ev) && self.dynamics.scratch[self.i_brake] >= 0.5 {
+                self.pending_brake = true;
+            }
             FrameRole::VehicleDynamics
         } else if matches(&self.cruise.codec) {
-            if self.cruise.observe(rx) == RxEvent::Ok {
+            let ev = self.cruise.observe(rx);
+            let cancel =
+                intact(ev) && self.cruise.scratch[self.i_request] == signals::request::CANCEL;
+            if cancel {
+                self.pending_cancel = true;
+            }
+            if ev == RxEvent::Ok {
                 self.on_cruise();
+            } else if cancel {
+                // The request was seen at CANCEL, so an ENGAGE after it is a new press.
+                self.prev_request = signals::request::CANCEL;
             }
             FrameRole::Cruise
         } else {
@@ -309,15 +347,17 @@ impl BusInputs {
             }
         };
         let cruise_valid = self.cruise.monitor.is_valid();
+        let cancel_edge = std::mem::take(&mut self.pending_cancel);
+        let brake_edge = std::mem::take(&mut self.pending_brake);
         Snapshot {
             speed_mps: speed,
             slip_ratio: d[self.i_slip],
             long_accel_mps2: d[self.i_accel],
-            brake_pedal: d[self.i_brake] >= 0.5,
+            brake_pedal: brake_edge || d[self.i_brake] >= 0.5,
             validity,
             engage_request: self.pending_engage.take(),
-            cancel_request: cruise_valid
-                && self.cruise.values[self.i_request] == signals::request::CANCEL,
+            cancel_request: cancel_edge
+                || (cruise_valid && self.cruise.values[self.i_request] == signals::request::CANCEL),
             set_speed_mps: self.cruise.values[self.i_set],
             foreign_sender: std::mem::take(&mut self.foreign),
         }

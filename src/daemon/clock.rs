@@ -141,7 +141,11 @@ mod tests {
             let stamp = REAL0.wrapping_add_signed(real_offset_ns) + k * 10 * MS;
             let mono = MONO0 + k * 10 * MS + MS;
             last = tl.convert(stamp, stamp + MS, mono);
-            assert_eq!(last, MONO0 + k * 10 * MS, "frame {k}: the kernel's stamp, 1 ms back");
+            assert_eq!(
+                last,
+                MONO0 + k * 10 * MS,
+                "frame {k}: the kernel's stamp, 1 ms back"
+            );
         }
         last
     }

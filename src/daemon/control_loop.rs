@@ -15,7 +15,8 @@
 //!    (bumpless: deviations are zero there).
 //! 5. ACTUATOR_CMD every tick, IMCD_STATUS at the status period. Its FAULT_BITS are every bit
 //!    seen since the previous status frame, so a fault that lasts one tick (a foreign frame, a
-//!    CRC burst that then goes stale) is still reported.
+//!    CRC burst that then goes stale) is still reported. Its LOOP_LATENESS_US is likewise the
+//!    worst of the ticks since the previous status frame, as the DBC defines it.
 
 use crate::can::{Dbc, EncodeError, Frame, MessageCodec, Received};
 use crate::imc::{Controller, Design};
@@ -166,6 +167,8 @@ pub struct ControlLoop {
     next_status_ns: Option<u64>,
     /// Fault bits seen since the last status frame or state change, whichever is later.
     status_faults: FaultBits,
+    /// Worst wake-up lateness since the last status frame, us.
+    status_lateness_us: f64,
     /// The set speed the envelope accepted, as of the last tick, m/s (None when not Active).
     set_speed_mps: Option<f64>,
     /// Engagement point: speed y0 (m/s) and effort u0 (plant units).
@@ -209,6 +212,7 @@ impl ControlLoop {
             status_period_ns: setup.status_period_ns,
             next_status_ns: None,
             status_faults: FaultBits::EMPTY,
+            status_lateness_us: 0.0,
             set_speed_mps: None,
             y0: 0.0,
             u0: 0.0,
@@ -299,6 +303,8 @@ impl ControlLoop {
             self.status_faults = FaultBits::EMPTY;
         }
         self.status_faults |= out.fault_bits;
+        // f64::max ignores a NaN lateness, so one bad reading cannot blank the figure.
+        self.status_lateness_us = self.status_lateness_us.max(health.lateness_us);
         let applied = self.map.effort_of(out.applied);
         if out.engaged_now {
             self.y0 = snap.speed_mps;
@@ -349,7 +355,10 @@ impl ControlLoop {
             ),
             (self.i_overruns, health.overruns_total as f64),
             (self.i_error, speed_error),
-            (self.i_lateness, health.lateness_us),
+            (
+                self.i_lateness,
+                std::mem::take(&mut self.status_lateness_us),
+            ),
             (self.i_traction, out.traction_reduction_pct),
         ];
         for (i, x) in v {

@@ -7,7 +7,7 @@ use crate::imc::simulate::Scenario;
 use crate::imc::{Design, DesignError};
 use crate::safety::EnvelopeConfig;
 
-use super::bus_inputs::{InputSetup, SpeedSource};
+use super::bus_inputs::InputSetup;
 use super::config::Config;
 use super::control_loop::LoopSetup;
 
@@ -58,7 +58,7 @@ pub fn loop_setup(cfg: &Config) -> LoopSetup {
             actuator: m.actuator.clone(),
             stale_after_ns: u64::from(cfg.bus.stale_periods) * period_ns,
             cruise_stale_after_ns: u64::from(cfg.bus.cruise_stale_periods) * period_ns,
-            speed_source: SpeedSource::VehicleSpeed,
+            speed_source: cfg.bus.speed_source,
         },
         actuator_message: m.actuator.clone(),
         status_message: m.status.clone(),

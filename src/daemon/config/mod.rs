@@ -21,6 +21,7 @@ pub use control::ControlConfig;
 pub use error::ConfigError;
 pub use load::{load, load_from, Overrides, DEFAULT_PATH, ENV_PREFIX};
 
+pub use crate::daemon::bus_inputs::SpeedSource;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -56,6 +57,9 @@ pub struct BusConfig {
     pub stale_periods: u32,
     /// The cruise message (sent at 10 Hz) is stale after this many loop periods.
     pub cruise_stale_periods: u32,
+    /// The controlled speed: `vehicle_speed` (VEHICLE_DYNAMICS.VEHICLE_SPEED) or `wheel_mean`
+    /// (the mean of WHEEL_SPEEDS). `loop.trigger = "frame"` steps on this source's frame.
+    pub speed_source: SpeedSource,
     /// `[bus.messages]`: which DBC message plays which role.
     pub messages: MessageNames,
 }
@@ -67,6 +71,7 @@ impl Default for BusConfig {
             dbc_path: PathBuf::from("/usr/share/imcd/imcd.dbc"),
             stale_periods: 5,
             cruise_stale_periods: 30,
+            speed_source: SpeedSource::VehicleSpeed,
             messages: MessageNames::default(),
         }
     }
@@ -106,7 +111,8 @@ impl Default for MessageNames {
 pub enum Trigger {
     /// Absolute-deadline timer at `rate_hz` (see [`crate::daemon::ticker`]).
     Timer,
-    /// The arrival of the wheel-speed frame (deadline = arrival; `rate_hz` is its nominal rate).
+    /// The arrival of the speed source's frame (`bus.speed_source`: VEHICLE_DYNAMICS or
+    /// WHEEL_SPEEDS; deadline = arrival; `rate_hz` is its nominal rate).
     Frame,
 }
 
