@@ -176,6 +176,24 @@ const CASES: &[Case] = &[
         expect: &["bus.messages.cruise", "DBC message name"],
     },
     Case {
+        name: "unprotected message that imcd does not consume",
+        toml: "[bus]\nunprotected_messages = [\"WHEEL_SPEEDS\", \"IMCD_STATUS\"]\n",
+        env: &[],
+        args: &[],
+        expect: &[
+            "bus.unprotected_messages",
+            "IMCD_STATUS",
+            "not a message imcd consumes",
+        ],
+    },
+    Case {
+        name: "unprotected message named after the configured name changed",
+        toml: "[bus]\nunprotected_messages = [\"CRUISE_CMD\"]\n[bus.messages]\ncruise = \"DRIVER_CMD\"\n",
+        env: &[],
+        args: &[],
+        expect: &["bus.unprotected_messages", "CRUISE_CMD", "DRIVER_CMD"],
+    },
+    Case {
         name: "TOML syntax error",
         toml: "[bus]\ninterface = \"can0\"\n[loop\nrate_hz = 100.0\n",
         env: &[],
@@ -362,4 +380,19 @@ fn bad_command_lines_exit_64_and_help_exits_0() {
         .unwrap();
     assert_eq!(out.status.code(), Some(0));
     assert!(String::from_utf8_lossy(&out.stdout).contains("--check-config"));
+}
+
+#[test]
+fn a_waiver_for_a_consumed_message_loads_and_is_shown() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.toml");
+    std::fs::write(&path, "[bus]\nunprotected_messages = [\"CRUISE_CMD\"]\n").unwrap();
+    let out = imcd(&path, &[], &[]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "stderr: {stderr}");
+    let printed = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        printed.contains("unprotected_messages = [\"CRUISE_CMD\"]"),
+        "{printed}"
+    );
 }

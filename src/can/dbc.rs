@@ -13,7 +13,7 @@
 //!
 //! Refused at load, with an error naming the message and signal: identifiers that do not fit
 //! 11/29 bits, payload lengths that are not CAN/CAN FD lengths, signals that do not fit the
-//! payload or overlap, zero factors, more than one counter/CRC/multiplexer switch, a CRC that
+//! payload or overlap, `[min|max]` ranges the raw field cannot hold, zero factors, more than one counter/CRC/multiplexer switch, a CRC that
 //! is not one whole byte, a counter wider than 8 bits, and extended (nested) multiplexing.
 
 use std::collections::HashMap;
@@ -408,7 +408,7 @@ fn compile_message(ast: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<MessageCo
                 .zip(decimals_of(s.offset))
                 .map(|(a, b)| a.max(b)),
         };
-        signals.push(SignalCodec {
+        let signal = SignalCodec {
             name: s.name.clone(),
             unit: s.unit.clone(),
             start_bit: s.start_bit as u16,
@@ -424,7 +424,9 @@ fn compile_message(ast: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<MessageCo
             comment: ast.signal_comment(m.id, &s.name).map(str::to_string),
             layout,
             decimals,
-        });
+        };
+        check_range_fits(&signal).map_err(&sig_err)?;
+        signals.push(signal);
     }
 
     check_names_and_overlap(&m.name, &signals)?;
@@ -528,6 +530,24 @@ fn compile_message(ast: &can_dbc::Dbc, m: &can_dbc::Message) -> Result<MessageCo
         crc_byte,
         multiplexor,
     })
+}
+
+/// A declared `[min|max]` must lie inside what the raw field can hold: the encoder accepts
+/// every value inside the range, so a wider range would let through values it cannot send.
+fn check_range_fits(s: &SignalCodec) -> Result<(), String> {
+    let Some((min, max)) = s.range else {
+        return Ok(());
+    };
+    if s.field_holds(min) && s.field_holds(max) {
+        return Ok(());
+    }
+    let (lo, hi) = s.raw_span();
+    Err(format!(
+        "range [{min}, {max}] does not fit the {} field, which holds [{}, {}]",
+        s.field_description(),
+        s.format_value(lo),
+        s.format_value(hi)
+    ))
 }
 
 fn signal_role(ast: &can_dbc::Dbc, id: MessageId, name: &str) -> Result<SignalRole, String> {
@@ -683,6 +703,26 @@ mod tests {
         assert!(e.contains("without a multiplexer switch"), "{e}");
         let e = err("BO_ 1 M: 2 A\n SG_ X : 0|8@1+ (1,0) [0|0] \"\" A\nBO_ 1 N: 2 A\n");
         assert!(e.contains("duplicate message identifier 0x1"), "{e}");
+    }
+
+    #[test]
+    fn ranges_the_raw_field_cannot_hold_are_refused() {
+        // 10 bits signed at 0.02: the field holds -10.24..=10.22.
+        let e = err("BO_ 1 M: 2 A\n SG_ E : 0|10@1- (0.02,0) [-100|100] \"m/s\" A\n");
+        assert_eq!(
+            e,
+            "message M, signal E: range [-100, 100] does not fit the 10-bit signed field, which holds [-10.24, 10.22]"
+        );
+        let e = err("BO_ 1 M: 2 A\n SG_ X : 0|4@1+ (1,0) [0|255] \"\" A\n");
+        assert!(e.starts_with("message M, signal X: range [0, 255]"), "{e}");
+        let e = err("BO_ 1 M: 2 A\n SG_ X : 0|8@1+ (1,10) [0|100] \"\" A\n");
+        assert!(e.contains("signal X") && e.contains("[10, 265]"), "{e}");
+        assert!(!e.contains('\n'), "{e}");
+        // Exactly the field's span, a negative factor and half an LSB of slack all load.
+        Dbc::parse(&format!(
+            "{HEAD}BO_ 1 M: 4 A\n SG_ E : 0|10@1- (0.02,0) [-10.24|10.22] \"\" A\n SG_ N : 16|8@1+ (-1,0) [-255|0] \"\" A\n SG_ W : 24|8@1+ (0.01,0) [0|2.554] \"\" A\n"
+        ))
+        .expect("ranges inside the field load");
     }
 
     #[test]

@@ -323,6 +323,43 @@ impl SignalCodec {
         }
     }
 
+    /// True when `value` can be encoded: finite, inside the DBC range and the raw field.
+    pub fn carries(&self, value: f64) -> bool {
+        self.to_raw(value).is_ok()
+    }
+
+    /// True when `value` can be encoded and decodes to itself (within 1e-9): what integer
+    /// codes (states, flags, bit sets) need, where a rounded value would be another code.
+    pub fn carries_exactly(&self, value: f64) -> bool {
+        self.to_raw(value)
+            .is_ok_and(|raw| (self.physical(raw) - value).abs() <= 1e-9)
+    }
+
+    /// True when the raw field can hold `value` (rounded to the nearest raw step), whatever
+    /// the DBC range says: the loader's check that a declared range is representable.
+    pub(crate) fn field_holds(&self, value: f64) -> bool {
+        value.is_finite() && self.field_raw(value).is_ok()
+    }
+
+    /// `value` with the signal's decimals (so a raw span prints as 10.22, not
+    /// 10.220000000000001), as Rust prints it when the factor has none.
+    pub fn format_value(&self, value: f64) -> String {
+        match self.decimals {
+            Some(d) => format!("{value:.d$}", d = usize::from(d)),
+            None => format!("{value}"),
+        }
+    }
+
+    /// How the raw field is read, for messages: "10-bit signed", "32-bit float".
+    pub fn field_description(&self) -> String {
+        let kind = match self.kind {
+            ValueKind::Unsigned => "unsigned",
+            ValueKind::Signed => "signed",
+            ValueKind::Float32 | ValueKind::Float64 => "float",
+        };
+        format!("{}-bit {kind}", self.size)
+    }
+
     /// Physical value to raw bits, refusing what the DBC range or the raw field cannot hold.
     pub(crate) fn to_raw(&self, value: f64) -> Result<u64, RawError> {
         if !value.is_finite() {
@@ -331,6 +368,11 @@ impl SignalCodec {
         if !self.in_range(value) {
             return Err(RawError::OutOfRange);
         }
+        self.field_raw(value)
+    }
+
+    /// Physical value to raw bits, refusing only what the raw field cannot hold.
+    fn field_raw(&self, value: f64) -> Result<u64, RawError> {
         let scaled = (value - self.offset) / self.factor;
         match self.kind {
             ValueKind::Float32 => {

@@ -36,6 +36,8 @@ pub struct InputSetup {
     pub cruise_stale_after_ns: u64,
     /// The controlled speed.
     pub speed_source: SpeedSource,
+    /// Consumed messages allowed to lack an alive counter or CRC (`bus.unprotected_messages`).
+    pub unprotected_messages: Vec<String>,
 }
 
 /// Why the loop's messages could not be set up from the DBC.

@@ -17,13 +17,20 @@
 //!    seen since the previous status frame, so a fault that lasts one tick (a foreign frame, a
 //!    CRC burst that then goes stale) is still reported.
 
+use std::time::Duration;
+
 use crate::can::{Dbc, EncodeError, Frame, MessageCodec, Received};
 use crate::imc::{Controller, Design};
-use crate::safety::{BusHealth, Envelope, FaultBits, Inputs, Output, State};
+use crate::safety::{BusHealth, Command, Envelope, FaultBits, Inputs, Output, State};
 
 use super::actuator::{ActuatorMap, RequestMap};
 use super::bus_inputs::{BusInputs, FrameRole, InputSetup, InputSetupError, Snapshot};
+use super::dbc_check::{self, DbcCheckError};
+use super::logging::RateLimited;
 use super::signals;
+
+/// At most one log line per this period for a repeated encode failure.
+const ENCODE_LOG_PERIOD: Duration = Duration::from_secs(1);
 
 /// Loop health as the run-time thread measured it, passed in each tick.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -75,9 +82,12 @@ pub enum SetupError {
     /// The envelope's configuration is invalid.
     #[error(transparent)]
     Safety(#[from] crate::safety::SafetyConfigError),
-    /// The all-zero (safe) command cannot be encoded with this DBC.
-    #[error("ACTUATOR_CMD cannot carry the zero command: {0}")]
+    /// The safe command cannot be encoded with this DBC.
+    #[error("ACTUATOR_CMD cannot carry the safe command: {0}")]
     Encode(String),
+    /// The DBC cannot carry what the configuration asks for (see [`dbc_check`]).
+    #[error(transparent)]
+    Check(#[from] DbcCheckError),
 }
 
 /// Everything the loop is built from.
@@ -172,28 +182,64 @@ pub struct ControlLoop {
     y0: f64,
     u0: f64,
     computed: bool,
-    /// A pre-encoded all-zero ACTUATOR_CMD, checked at construction.
-    zero_frame: Frame,
+    /// The safe command pre-encoded at construction: sent only if even re-encoding the safe
+    /// command fails (which the start-up checks rule out).
+    safe_fallback: Frame,
+    /// No ACTUATOR_CMD encode has failed since start (latched): the envelope's `config_ok`.
+    encode_ok: bool,
+    actuator_failures: u64,
+    status_failures: u64,
+    actuator_log: RateLimited,
+    status_log: RateLimited,
+    /// The time of the latest tick, ns, for rate-limiting logs outside a tick.
+    last_now_ns: u64,
 }
 
 impl ControlLoop {
-    /// Builds the loop from the DBC, the design and the setup.
+    /// Builds the loop from the DBC, the design and the setup, after checking that the DBC
+    /// carries everything the setup can send and judges (see [`dbc_check`]). Logs a warning
+    /// for each consumed message that runs without counter or CRC by
+    /// `bus.unprotected_messages`.
     pub fn new(dbc: &Dbc, design: &Design, setup: &LoopSetup) -> Result<ControlLoop, SetupError> {
+        let waivers = dbc_check::check(dbc, setup)?;
         let inputs = BusInputs::new(dbc, &setup.inputs)?;
         let controller = Controller::new(design)?;
         let envelope = Envelope::new(setup.envelope)?;
-        let mut actuator = Tx::new(dbc, &setup.actuator_message)?;
+        let actuator = Tx::new(dbc, &setup.actuator_message)?;
         let status = Tx::new(dbc, &setup.status_message)?;
-        let zero_frame = actuator
+        for w in &waivers {
+            tracing::warn!(
+                message = %w.message,
+                "{} has no {} in the DBC: those checks are OFF for it (bus.unprotected_messages)",
+                w.message,
+                w.lacks
+            );
+        }
+        let (i_throttle, i_brake, i_active) = (
+            actuator.index(signals::THROTTLE_PCT)?,
+            actuator.index(signals::BRAKE_PCT)?,
+            actuator.index(signals::ACTIVE)?,
+        );
+        let safe = envelope.safe_command();
+        let mut safe_values = actuator.values.clone();
+        safe_values[i_throttle] = safe.throttle_pct;
+        safe_values[i_brake] = safe.brake_pct;
+        safe_values[i_active] = 0.0;
+        let safe_fallback = actuator
             .codec
-            .encode(&actuator.values, 0)
+            .encode(&safe_values, 0)
             .map_err(|e| SetupError::Encode(e.to_string()))?;
-        actuator.counter = 0;
         Ok(ControlLoop {
-            zero_frame,
-            i_throttle: actuator.index(signals::THROTTLE_PCT)?,
-            i_brake: actuator.index(signals::BRAKE_PCT)?,
-            i_active: actuator.index(signals::ACTIVE)?,
+            safe_fallback,
+            encode_ok: true,
+            actuator_failures: 0,
+            status_failures: 0,
+            actuator_log: RateLimited::new(ENCODE_LOG_PERIOD),
+            status_log: RateLimited::new(ENCODE_LOG_PERIOD),
+            last_now_ns: 0,
+            i_throttle,
+            i_brake,
+            i_active,
             i_state: status.index(signals::STATE)?,
             i_faults: status.index(signals::FAULT_BITS)?,
             i_overruns: status.index(signals::LOOP_OVERRUNS)?,
@@ -216,6 +262,17 @@ impl ControlLoop {
         })
     }
 
+    /// ACTUATOR_CMD encodes that failed since start (each one sent the safe command instead
+    /// and latched the CONFIG fault).
+    pub fn actuator_encode_failures(&self) -> u64 {
+        self.actuator_failures
+    }
+
+    /// IMCD_STATUS encodes that failed since start (each one sent no status frame).
+    pub fn status_encode_failures(&self) -> u64 {
+        self.status_failures
+    }
+
     /// Takes a received frame into account (call for every frame, in arrival order).
     pub fn on_frame(&mut self, rx: &Received) -> FrameRole {
         self.inputs.on_frame(rx)
@@ -234,34 +291,46 @@ impl ControlLoop {
     /// The ACTUATOR_CMD frame carrying the safe command (for shutdown).
     pub fn safe_frame(&mut self) -> Frame {
         let safe = self.envelope.safe_command();
-        self.encode_actuator(safe.throttle_pct, safe.brake_pct, false)
+        match self.encode_actuator(safe, self.last_now_ns) {
+            Ok(f) | Err(f) => f,
+        }
     }
 
-    fn encode_actuator(&mut self, throttle: f64, brake: f64, active: bool) -> Frame {
-        self.actuator.values[self.i_throttle] = throttle;
-        self.actuator.values[self.i_brake] = brake;
-        self.actuator.values[self.i_active] = if active { 1.0 } else { 0.0 };
-        match self.actuator.encode() {
-            Ok(f) => f,
-            // The envelope keeps both within [0, max] <= 100 %, so this means the DBC's range is
-            // narrower than the configured limits: send a zero command rather than nothing.
-            Err(e) => {
-                tracing::error!(error = %e, "ACTUATOR_CMD out of the DBC's range; sending zero");
-                self.actuator.values[self.i_throttle] = 0.0;
-                self.actuator.values[self.i_brake] = 0.0;
-                self.actuator.values[self.i_active] = 0.0;
-                match self.actuator.encode() {
-                    Ok(f) => f,
-                    // Zero is inside every sane range; a DBC where it is not cannot carry a
-                    // safe command at all, which ControlLoop::new rejects.
-                    Err(_) => self.zero_frame,
-                }
-            }
+    fn set_actuator(&mut self, c: Command) {
+        self.actuator.values[self.i_throttle] = c.throttle_pct;
+        self.actuator.values[self.i_brake] = c.brake_pct;
+        self.actuator.values[self.i_active] = if c.active { 1.0 } else { 0.0 };
+    }
+
+    /// Encodes `c`; on failure `Err` carries the safe command's frame instead. A failure
+    /// means the DBC cannot carry what the envelope decided (the start-up checks exclude it),
+    /// so it is never papered over: it latches the CONFIG fault (from the next tick the
+    /// supervisor is in Fault), is counted, and logged at most once per second.
+    fn encode_actuator(&mut self, c: Command, now_ns: u64) -> Result<Frame, Frame> {
+        self.set_actuator(c);
+        let e = match self.actuator.encode() {
+            Ok(f) => return Ok(f),
+            Err(e) => e,
+        };
+        self.encode_ok = false;
+        self.actuator_failures += 1;
+        if let Some(suppressed) = self.actuator_log.allow(now_ns) {
+            tracing::error!(
+                error = %e,
+                suppressed,
+                failures = self.actuator_failures,
+                "ACTUATOR_CMD cannot carry the command; sent the safe command, CONFIG fault latched"
+            );
         }
+        let safe = self.envelope.safe_command();
+        self.set_actuator(safe);
+        // The safe command was checked at start-up; the pre-encoded frame is the last resort.
+        Err(self.actuator.encode().unwrap_or(self.safe_fallback))
     }
 
     /// Runs one control period at `now_ns` (ns, any monotonic origin).
     pub fn tick(&mut self, now_ns: u64, health: LoopHealth) -> TickOutput {
+        self.last_now_ns = now_ns;
         let snap = self.inputs.snapshot(now_ns);
         let was_active = self.envelope.state() == State::Active;
         let mut requested_effort = 0.0;
@@ -285,7 +354,7 @@ impl ControlLoop {
             bus: health.bus,
             loop_healthy: health.healthy,
             foreign_sender: snap.foreign_sender,
-            config_ok: true,
+            config_ok: self.encode_ok,
             slip_ratio: snap.slip_ratio,
             measured_speed_mps: snap.speed_mps,
             requested: self.map.request(requested_effort),
@@ -299,7 +368,16 @@ impl ControlLoop {
             self.status_faults = FaultBits::EMPTY;
         }
         self.status_faults |= out.fault_bits;
-        let applied = self.map.effort_of(out.applied);
+        // The controller is told the command that went out: the envelope's, or the safe
+        // command when that could not be encoded.
+        let (actuator, applied) = match self.encode_actuator(out.command, now_ns) {
+            Ok(f) => (f, self.map.effort_of(out.applied)),
+            Err(f) => (
+                f,
+                self.map
+                    .effort_of(self.envelope.safe_command().as_request()),
+            ),
+        };
         if out.engaged_now {
             self.y0 = snap.speed_mps;
             self.u0 = applied;
@@ -307,14 +385,11 @@ impl ControlLoop {
         } else if self.computed && out.state == State::Active {
             self.controller.commit(applied - self.u0);
         }
-        let actuator = self.encode_actuator(
-            out.command.throttle_pct,
-            out.command.brake_pct,
-            out.command.active,
-        );
-        let status = self
-            .status_due(now_ns)
-            .then(|| self.encode_status(&out, &snap, health));
+        let status = if self.status_due(now_ns) {
+            self.encode_status(&out, &snap, health, now_ns)
+        } else {
+            None
+        };
         TickOutput {
             actuator,
             status,
@@ -339,14 +414,20 @@ impl ControlLoop {
         due
     }
 
-    fn encode_status(&mut self, out: &Output, snap: &Snapshot, health: LoopHealth) -> Frame {
+    /// The status frame, or `None` when it cannot be encoded: telemetry never puts another
+    /// message in its place. The fault bits it would have carried go into the next one.
+    fn encode_status(
+        &mut self,
+        out: &Output,
+        snap: &Snapshot,
+        health: LoopHealth,
+        now_ns: u64,
+    ) -> Option<Frame> {
         let speed_error = out.set_speed_mps.map_or(0.0, |s| s - snap.speed_mps);
+        let faults = std::mem::take(&mut self.status_faults);
         let v = [
             (self.i_state, f64::from(out.state.code())),
-            (
-                self.i_faults,
-                f64::from(std::mem::take(&mut self.status_faults).bits()),
-            ),
+            (self.i_faults, f64::from(faults.bits())),
             (self.i_overruns, health.overruns_total as f64),
             (self.i_error, speed_error),
             (self.i_lateness, health.lateness_us),
@@ -356,13 +437,26 @@ impl ControlLoop {
             self.status.set_saturating(i, x);
         }
         match self.status.encode() {
-            Ok(f) => f,
-            // Every value was clamped into its range, so this cannot happen with a valid DBC;
-            // the status is telemetry, so a safe command in its place harms nothing.
+            Ok(f) => Some(f),
+            // Every value was saturated into its DBC range and the loader refuses ranges the
+            // field cannot hold, so this takes a DBC the checks missed.
             Err(e) => {
-                tracing::error!(error = %e, "IMCD_STATUS could not be encoded");
-                self.safe_frame()
+                self.status_faults |= faults;
+                self.status_failures += 1;
+                if let Some(suppressed) = self.status_log.allow(now_ns) {
+                    tracing::error!(
+                        error = %e,
+                        suppressed,
+                        failures = self.status_failures,
+                        "IMCD_STATUS could not be encoded; no status frame sent"
+                    );
+                }
+                None
             }
         }
     }
 }
+
+#[cfg(test)]
+#[path = "control_loop_tests.rs"]
+mod tests;

@@ -8,6 +8,7 @@ pub mod check;
 pub mod clock;
 pub mod config;
 pub mod control_loop;
+pub mod dbc_check;
 pub mod exit;
 pub mod health;
 pub mod histogram;

@@ -59,6 +59,7 @@ pub fn loop_setup(cfg: &Config) -> LoopSetup {
             stale_after_ns: u64::from(cfg.bus.stale_periods) * period_ns,
             cruise_stale_after_ns: u64::from(cfg.bus.cruise_stale_periods) * period_ns,
             speed_source: SpeedSource::VehicleSpeed,
+            unprotected_messages: cfg.bus.unprotected_messages.clone(),
         },
         actuator_message: m.actuator.clone(),
         status_message: m.status.clone(),

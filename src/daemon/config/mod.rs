@@ -56,6 +56,11 @@ pub struct BusConfig {
     pub stale_periods: u32,
     /// The cruise message (sent at 10 Hz) is stale after this many loop periods.
     pub cruise_stale_periods: u32,
+    /// Consumed messages (by DBC name) allowed to lack an alive counter or a CRC in the DBC.
+    /// Empty by default: imcd refuses to start when a message it consumes has neither, since
+    /// that would silently turn those checks off. Each name must be one of the consumed
+    /// messages of `[bus.messages]`; each waiver in use is logged as a warning at start.
+    pub unprotected_messages: Vec<String>,
     /// `[bus.messages]`: which DBC message plays which role.
     pub messages: MessageNames,
 }
@@ -67,6 +72,7 @@ impl Default for BusConfig {
             dbc_path: PathBuf::from("/usr/share/imcd/imcd.dbc"),
             stale_periods: 5,
             cruise_stale_periods: 30,
+            unprotected_messages: Vec::new(),
             messages: MessageNames::default(),
         }
     }

@@ -32,6 +32,19 @@ pub(super) fn validate(c: &Config) -> Result<(), ConfigError> {
     ] {
         dbc_name(key, name)?;
     }
+    let consumed = [&m.wheel_speeds, &m.vehicle_dynamics, &m.cruise];
+    for name in &b.unprotected_messages {
+        dbc_name("bus.unprotected_messages", name)?;
+        if !consumed.contains(&name) {
+            return Err(ConfigError::invalid(
+                "bus.unprotected_messages",
+                format!(
+                    "{name:?} is not a message imcd consumes (bus.messages: wheel_speeds = {:?}, vehicle_dynamics = {:?}, cruise = {:?})",
+                    m.wheel_speeds, m.vehicle_dynamics, m.cruise
+                ),
+            ));
+        }
+    }
 
     let l = &c.run_loop;
     real("loop.rate_hz", l.rate_hz, 1.0, 1000.0, "Hz")?;
