@@ -143,8 +143,19 @@ fn counter_wraps_and_is_range_checked() {
 
 #[test]
 fn raw_field_limits_are_refused_even_inside_the_dbc_range() {
-    let dbc = imcd::can::Dbc::parse(
+    // A declared range wider than the field is refused at load ...
+    let e = imcd::can::Dbc::parse(
         "VERSION \"\"\nNS_ :\nBS_:\nBU_: A\nBO_ 1 M: 1 A\n SG_ X : 0|8@1+ (1,0) [0|300] \"\" A\n",
+    )
+    .expect_err("range wider than the field");
+    assert!(
+        e.to_string()
+            .contains("does not fit the 8-bit unsigned field"),
+        "{e}"
+    );
+    // ... so the encoder's own field check guards signals without a range ([0|0]).
+    let dbc = imcd::can::Dbc::parse(
+        "VERSION \"\"\nNS_ :\nBS_:\nBU_: A\nBO_ 1 M: 1 A\n SG_ X : 0|8@1+ (1,0) [0|0] \"\" A\n",
     )
     .expect("parse");
     let m = dbc.message("M").expect("M");

@@ -343,6 +343,8 @@ fn overrides_show_in_the_effective_config() {
         &[
             ("IMCD_BUS__INTERFACE", "vcan0"),
             ("imcd_loop__rate_hz", "200"),
+            // Two 100 ms CRUISE_CMD cycles at 200 Hz (the default 30 periods is 150 ms).
+            ("IMCD_BUS__CRUISE_STALE_PERIODS", "40"),
         ],
         &["--allow-unstable"],
     );
@@ -393,6 +395,10 @@ fn a_waiver_for_a_consumed_message_loads_and_is_shown() {
     let printed = String::from_utf8(out.stdout).unwrap();
     assert!(
         printed.contains("unprotected_messages = [\"CRUISE_CMD\"]"),
+        "{printed}"
+    );
+    assert!(
+        printed.contains("# WARNING: bus.unprotected_messages: CRUISE_CMD"),
         "{printed}"
     );
 }

@@ -94,7 +94,12 @@ fn a_dbc_range_narrower_than_a_configured_limit_is_refused() {
         "THROTTLE_PCT [0|10]",
         &narrow,
         &[],
-        &["safety.throttle_max_pct", "60", "ACTUATOR_CMD", "THROTTLE_PCT"],
+        &[
+            "safety.throttle_max_pct",
+            "60",
+            "ACTUATOR_CMD",
+            "THROTTLE_PCT",
+        ],
     );
     // Raising the limit by environment is named by its variable's key all the same.
     refused(
@@ -252,7 +257,10 @@ fn a_stale_timeout_under_two_message_cycles_is_refused() {
     refused(
         "rate_hz = 500, stale_periods = 5",
         &dbc,
-        &[("IMCD_LOOP__RATE_HZ", "500"), ("IMCD_BUS__STALE_PERIODS", "5")],
+        &[
+            ("IMCD_LOOP__RATE_HZ", "500"),
+            ("IMCD_BUS__STALE_PERIODS", "5"),
+        ],
         &["bus.stale_periods = 5", "minimum is 10"],
     );
     // CRUISE_CMD is 100 ms: 15 periods at 100 Hz is 150 ms.
@@ -260,7 +268,11 @@ fn a_stale_timeout_under_two_message_cycles_is_refused() {
         "cruise_stale_periods = 15",
         &dbc,
         &[("IMCD_BUS__CRUISE_STALE_PERIODS", "15")],
-        &["bus.cruise_stale_periods = 15", "CRUISE_CMD", "minimum is 20"],
+        &[
+            "bus.cruise_stale_periods = 15",
+            "CRUISE_CMD",
+            "minimum is 20",
+        ],
     );
     accepted(
         "two cycles exactly",

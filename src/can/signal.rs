@@ -341,11 +341,19 @@ impl SignalCodec {
         value.is_finite() && self.field_raw(value).is_ok()
     }
 
-    /// `value` with the signal's decimals (so a raw span prints as 10.22, not
-    /// 10.220000000000001), as Rust prints it when the factor has none.
+    /// `value` rounded to the signal's decimals, trailing zeros dropped (so a raw span prints
+    /// as 10.22, not 10.220000000000001, and 0 as 0); as Rust prints it when the factor has
+    /// no decimal form.
     pub fn format_value(&self, value: f64) -> String {
         match self.decimals {
-            Some(d) => format!("{value:.d$}", d = usize::from(d)),
+            Some(d) => {
+                let s = format!("{value:.d$}", d = usize::from(d));
+                if s.contains('.') {
+                    s.trim_end_matches('0').trim_end_matches('.').to_string()
+                } else {
+                    s
+                }
+            }
             None => format!("{value}"),
         }
     }

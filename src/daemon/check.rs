@@ -15,6 +15,11 @@ pub fn check_config_report(config: &Config, prepared: &Prepared) -> String {
         out.push_str(line);
         out.push('\n');
     }
+    for name in &config.bus.unprotected_messages {
+        out.push_str(&format!(
+            "# WARNING: bus.unprotected_messages: {name} may run without alive counter or CRC checks (imcd warns at start for each one the DBC lacks)\n"
+        ));
+    }
     if !prepared.report.validation.stable {
         out.push_str("# WARNING: UNSTABLE design, allowed by control.allow_unstable: bench experiments only\n");
     }

@@ -209,9 +209,9 @@ impl ControlLoop {
         let status = Tx::new(dbc, &setup.status_message)?;
         for w in &waivers {
             tracing::warn!(
-                message = %w.message,
-                "{} has no {} in the DBC: those checks are OFF for it (bus.unprotected_messages)",
+                "{} has no {} in the DBC: its {} check is OFF (bus.unprotected_messages)",
                 w.message,
+                w.lacks,
                 w.lacks
             );
         }

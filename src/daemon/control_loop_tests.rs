@@ -211,13 +211,20 @@ fn a_status_encode_failure_sends_no_frame_in_its_place() {
     let mut seen = 0;
     for _ in 0..100 {
         let out = r.step();
-        assert_eq!(out.safety.state, State::Active, "telemetry never faults the loop");
+        assert_eq!(
+            out.safety.state,
+            State::Active,
+            "telemetry never faults the loop"
+        );
         if let Some(f) = out.status {
             assert_eq!(f.id(), status_id, "a status slot carried {:#x}", f.id());
             seen += 1;
         }
     }
-    assert_eq!(seen, 0, "no status frame while SPEED_ERROR cannot be encoded");
+    assert_eq!(
+        seen, 0,
+        "no status frame while SPEED_ERROR cannot be encoded"
+    );
     // One per 100 ms status period of the 100 ticks (and any during the engagement).
     assert!(r.lp.status_encode_failures() >= 10);
 }
