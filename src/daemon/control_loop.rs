@@ -10,12 +10,17 @@
 //!    tick: a set-speed change takes effect one period later); otherwise it is not stepped. The
 //!    cruise frame's SET_SPEED itself is never the target: a refused set speed, or one shown
 //!    with REQUEST = none, must not move the vehicle.
-//! 3. The envelope decides the state and the command actually sent.
-//! 4. The controller is told that command (`commit`), or reset on the tick of engagement
-//!    (bumpless: deviations are zero there).
-//! 5. ACTUATOR_CMD every tick, IMCD_STATUS at the status period. Its FAULT_BITS are every bit
-//!    seen since the previous status frame, so a fault that lasts one tick (a foreign frame, a
-//!    CRC burst that then goes stale) is still reported.
+//! 3. The envelope decides the state and the command to send.
+//! 4. ACTUATOR_CMD is encoded every tick. Should the DBC not carry the command (the start-up
+//!    checks of [`super::dbc_check`] exclude it), the safe command goes out instead and the
+//!    envelope's `config_ok` input turns false for good: Fault with the CONFIG bit from the
+//!    next tick, a count, and an error line at most once a second.
+//! 5. The controller is told the command that went out (`commit`), or reset on the tick of
+//!    engagement (bumpless: deviations are zero there).
+//! 6. IMCD_STATUS at the status period. Its FAULT_BITS are every bit seen since the previous
+//!    status frame, so a fault that lasts one tick (a foreign frame, a CRC burst that then goes
+//!    stale) is still reported. A status frame that cannot be encoded is not sent (counted,
+//!    logged at most once a second): telemetry never puts another frame in its place.
 
 use std::time::Duration;
 
