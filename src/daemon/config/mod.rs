@@ -60,6 +60,11 @@ pub struct BusConfig {
     /// The controlled speed: `vehicle_speed` (VEHICLE_DYNAMICS.VEHICLE_SPEED) or `wheel_mean`
     /// (the mean of WHEEL_SPEEDS). `loop.trigger = "frame"` steps on this source's frame.
     pub speed_source: SpeedSource,
+    /// Consumed messages (by DBC name) allowed to lack an alive counter or a CRC in the DBC.
+    /// Empty by default: imcd refuses to start when a message it consumes has neither, since
+    /// that would silently turn those checks off. Each name must be one of the consumed
+    /// messages of `[bus.messages]`; each waiver in use is logged as a warning at start.
+    pub unprotected_messages: Vec<String>,
     /// `[bus.messages]`: which DBC message plays which role.
     pub messages: MessageNames,
 }
@@ -72,6 +77,7 @@ impl Default for BusConfig {
             stale_periods: 5,
             cruise_stale_periods: 30,
             speed_source: SpeedSource::VehicleSpeed,
+            unprotected_messages: Vec::new(),
             messages: MessageNames::default(),
         }
     }
