@@ -87,6 +87,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             prepared.report.validation.verdict
         );
     }
+    if !prepared.report.validation.noise_ok {
+        tracing::error!(
+            "RUNNING A DESIGN ABOVE THE NOISE LIMIT (control.allow_high_noise): noise amplification {:.3} > 20, {:.3} plant units of command per m/s of speed noise",
+            prepared.report.validation.noise_amplification,
+            prepared.report.validation.noise_gain_peak
+        );
+    }
     if imcd::daemon::shutdown::requested() {
         tracing::info!("stop requested during start-up; nothing was sent");
         return Ok(());

@@ -18,5 +18,11 @@ pub fn check_config_report(config: &Config, prepared: &Prepared) -> String {
     if !prepared.report.validation.stable {
         out.push_str("# WARNING: UNSTABLE design, allowed by control.allow_unstable: bench experiments only\n");
     }
+    if !prepared.report.validation.noise_ok {
+        out.push_str(&format!(
+            "# WARNING: noise amplification {:.3} above the thesis's limit of 20, allowed by control.allow_high_noise\n",
+            prepared.report.validation.noise_amplification
+        ));
+    }
     out
 }

@@ -4,6 +4,7 @@
 
 use crate::imc::report::DesignReport;
 use crate::imc::simulate::Scenario;
+use crate::imc::validate::Allow;
 use crate::imc::{Design, DesignError};
 use crate::safety::EnvelopeConfig;
 
@@ -18,12 +19,18 @@ pub enum PrepareError {
     #[error("control: {0}")]
     Design(#[from] DesignError),
     /// The design is unstable with the configured plant and that was not allowed.
-    #[error("control: the design is UNSTABLE with the {plant} plant in the loop ({verdict}); refusing to start (set control.allow_unstable = true or pass --allow-unstable for bench experiments only)")]
+    #[error("control: {verdict}; refusing to start (set control.allow_unstable = true or pass --allow-unstable for bench experiments only)")]
     Unstable {
         /// The plant in the loop.
         plant: String,
         /// The validation verdict.
         verdict: String,
+    },
+    /// The design amplifies sensor noise beyond the thesis's limit and that was not allowed.
+    #[error("control: {reason}; refusing to start (raise lambda / lambda_d, or set control.allow_high_noise = true to accept it)")]
+    HighNoise {
+        /// The refusal, with the figures.
+        reason: String,
     },
 }
 
@@ -68,16 +75,25 @@ pub fn loop_setup(cfg: &Config) -> LoopSetup {
     }
 }
 
-/// Designs and validates the controller; refuses an unstable design unless allowed.
+/// Designs and validates the controller (the discrete loop as it runs, and noise
+/// amplification); refuses an unstable or noisy design unless the config allows it.
 pub fn prepare(cfg: &Config) -> Result<Prepared, PrepareError> {
     let mut spec = cfg.control.design.clone();
     spec.rate_hz = cfg.run_loop.rate_hz;
     let design = Design::new(&spec)?;
     let report = DesignReport::new(&design, &Scenario::default())?;
-    if !report.validation.stable && !cfg.control.allow_unstable {
-        return Err(PrepareError::Unstable {
-            plant: spec.plant.to_string(),
-            verdict: report.validation.verdict.clone(),
+    let allow = Allow {
+        unstable: cfg.control.allow_unstable,
+        high_noise: cfg.control.allow_high_noise,
+    };
+    if let Some(reason) = report.validation.refusal(allow) {
+        return Err(if report.validation.stable {
+            PrepareError::HighNoise { reason }
+        } else {
+            PrepareError::Unstable {
+                plant: spec.plant.to_string(),
+                verdict: reason,
+            }
         });
     }
     Ok(Prepared {

@@ -6,6 +6,7 @@
 pub mod closed_loop;
 pub mod controller;
 pub mod design;
+pub mod discrete_loop;
 pub mod error;
 pub mod filter;
 pub mod models;

@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::models;
 use super::simulate::{simulate, Scenario, SimFigures};
-use super::validate::{validate, Report};
+use super::validate::{validate, z_num, Report};
 use super::{Design, DesignError, DesignSpec};
 use crate::lti::{pade_reduce, routh_reduce, Tf};
 
@@ -264,8 +264,28 @@ impl fmt::Display for DesignReport {
             v.noise_gain_peak
         )?;
         writeln!(f, "== validation: {}", v.verdict)?;
+        if let Some(d) = &v.discrete {
+            writeln!(
+                f,
+                "   discrete loop at {} Hz: spectral radius {} with a {}-sample delay, {} with none ({})",
+                d.rate_hz,
+                z_num(d.spectral_radius),
+                d.delay_samples,
+                z_num(d.spectral_radius_no_delay),
+                if d.stable { "below 1: stable" } else { "NOT below 1: UNSTABLE" }
+            )?;
+        }
         let cl: Vec<[f64; 2]> = v.closed_loop_poles.iter().map(|p| [p.re, p.im]).collect();
-        writeln!(f, "   closed-loop poles: {}", pole_list(&cl))?;
+        writeln!(
+            f,
+            "   continuous-time closed-loop poles ({}): {}",
+            if v.continuous_stable {
+                "stable"
+            } else {
+                "UNSTABLE"
+            },
+            pole_list(&cl)
+        )?;
         if let Some(p) = &v.slowest_load_pole {
             writeln!(f, "   slowest mode a load disturbance excites: {:.4}{:+.4}j (time constant {:.1} s, damping {:.3})", p.re, p.im.abs(), p.time_constant_s, p.damping)?;
         }

@@ -1,12 +1,17 @@
 //! The truth about a design with the plant in the loop: closed-loop poles, a stable/unstable
 //! verdict, gain and phase margins, noise amplification and which modes a load disturbance
 //! excites. Printed by `imcctl design` and `imcd --check-config`; machine-readable as JSON.
+//!
+//! The verdict is the discrete loop's as the daemon runs it ([`super::discrete_loop`]) as well
+//! as the continuous one's: a design passes only when both are stable. [`Report::refusal`]
+//! turns the report into the accept/refuse decision `imcd` and `imcctl design` share.
 
 use num_complex::Complex64;
 use serde::Serialize;
 
 use super::closed_loop::{loop_gain, ClosedLoop};
 use super::design::Design;
+use super::discrete_loop::{self, DiscreteCheck};
 use super::noise::NOISE_LIMIT;
 
 /// One pole, described for a control engineer.
@@ -61,11 +66,16 @@ pub struct Margins {
 /// The validation report.
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
-    /// True when every closed-loop pole with the plant in the loop has a negative real part.
+    /// True when the loop is stable both as the daemon runs it (discrete) and in continuous
+    /// time: what decides whether the design may run.
     pub stable: bool,
+    /// True when every continuous-time closed-loop pole has a negative real part.
+    pub continuous_stable: bool,
+    /// The discrete loop the daemon runs (None: it cannot be formed; see the verdict).
+    pub discrete: Option<DiscreteCheck>,
     /// One line for humans.
     pub verdict: String,
-    /// All closed-loop poles (roots of the characteristic polynomial), slowest first.
+    /// All continuous-time closed-loop poles (roots of the characteristic polynomial), slowest first.
     pub closed_loop_poles: Vec<Pole>,
     /// Poles that a load (input) disturbance excites: the poles of y/d_in after cancellation.
     pub load_response_poles: Vec<Pole>,
@@ -77,7 +87,8 @@ pub struct Report {
     pub noise_amplification: f64,
     /// max_w |Q Q_D(jw)|: command (plant units) per m/s of speed-sensor noise.
     pub noise_gain_peak: f64,
-    /// Whether the noise amplification is below the thesis's limit of 20.
+    /// Whether the (relative) noise amplification is below the thesis's limit of 20. Tustin maps
+    /// the whole jw axis onto the unit circle, so the discrete controller's figure is the same.
     pub noise_ok: bool,
     /// Things a user should know before deploying.
     pub warnings: Vec<String>,
@@ -91,34 +102,69 @@ pub fn validate(design: &Design) -> Report {
     let cl = ClosedLoop::new(design);
     let mut poles: Vec<Complex64> = cl.poles();
     sort_slowest_first(&mut poles);
-    let stable = poles.iter().all(|p| p.re < 0.0);
+    let continuous_stable = poles.iter().all(|p| p.re < 0.0);
+    let discrete = discrete_loop::check(design);
+    let discrete_stable = discrete.as_ref().is_ok_and(|d| d.stable);
+    let stable = continuous_stable && discrete_stable;
     let mut load: Vec<Complex64> = cl.din_to_y.minreal(CANCEL_TOL).poles();
     sort_slowest_first(&mut load);
     let margins = margins(design);
     let noise_ok = design.noise_amplification < NOISE_LIMIT;
 
     let mut warnings = Vec::new();
-    let verdict = if stable {
+    let plant = design.spec.plant;
+    let how = |d: &DiscreteCheck| {
         format!(
-            "STABLE with the {} plant in the loop (slowest closed-loop pole Re = {:.4} 1/s)",
-            design.spec.plant,
+            "as the daemon runs it (Tustin controller at {} Hz, ZOH plant, {}-sample delay): discrete spectral radius {}, {} pole z = {} {} {}j (|z| {}, s = {:.4}{:+.4}j 1/s)",
+            d.rate_hz,
+            d.delay_samples,
+            z_num(d.spectral_radius),
+            if d.stable { "slowest" } else { "most critical" },
+            z_num(d.critical_pole.re),
+            if d.critical_pole.im < 0.0 { '-' } else { '+' },
+            z_num(d.critical_pole.im.abs()),
+            z_num(d.critical_pole.magnitude),
+            d.critical_pole.s_re,
+            d.critical_pole.s_im
+        )
+    };
+    let verdict = match (&discrete, continuous_stable) {
+        (Err(e), _) => format!(
+            "UNSTABLE with the {plant} plant in the loop: the discrete loop the daemon runs cannot be formed ({e}); do not deploy"
+        ),
+        (Ok(d), _) if !d.stable => {
+            let no_delay = if d.spectral_radius_no_delay >= 1.0 {
+                format!(" (with no delay: {})", z_num(d.spectral_radius_no_delay))
+            } else {
+                String::new()
+            };
+            format!(
+                "UNSTABLE with the {plant} plant in the loop {}{no_delay}; do not deploy",
+                how(d)
+            )
+        }
+        (Ok(_), false) => {
+            let worst = poles
+                .iter()
+                .copied()
+                .fold(Complex64::new(f64::NEG_INFINITY, 0.0), |a, b| {
+                    if b.re > a.re {
+                        b
+                    } else {
+                        a
+                    }
+                });
+            format!(
+                "UNSTABLE with the {plant} plant in the loop: closed-loop pole at {:.4}{:+.4}j 1/s; do not deploy",
+                worst.re,
+                worst.im.abs()
+            )
+        }
+        (Ok(d), true) => format!(
+            "STABLE with the {plant} plant in the loop {} (continuous time: slowest closed-loop pole Re = {:.4} 1/s)",
+            how(d),
             poles.first().map_or(f64::NAN, |p| p.re)
-        )
-    } else {
-        let worst = poles
-            .iter()
-            .copied()
-            .fold(Complex64::new(f64::NEG_INFINITY, 0.0), |a, b| {
-                if b.re > a.re {
-                    b
-                } else {
-                    a
-                }
-            });
-        format!(
-            "UNSTABLE with the {} plant in the loop: closed-loop pole at {:.4}{:+.4}j 1/s; do not deploy",
-            design.spec.plant, worst.re, worst.im.abs()
-        )
+        ),
     };
     if !noise_ok {
         warnings.push(format!(
@@ -147,6 +193,8 @@ pub fn validate(design: &Design) -> Report {
     }
     Report {
         stable,
+        continuous_stable,
+        discrete: discrete.ok(),
         verdict,
         closed_loop_poles: poles.into_iter().map(Pole::new).collect(),
         slowest_load_pole: load.first().copied().map(Pole::new),
@@ -156,6 +204,41 @@ pub fn validate(design: &Design) -> Report {
         noise_gain_peak: design.noise_gain_peak,
         noise_ok,
         warnings,
+    }
+}
+
+/// A z-plane figure: six decimals near the unit circle, where they matter, and scientific
+/// notation for the absurd ones.
+pub fn z_num(x: f64) -> String {
+    if x.abs() < 1e4 {
+        format!("{x:.6}")
+    } else {
+        format!("{x:.4e}")
+    }
+}
+
+/// What a run of a design may accept that validation would otherwise refuse.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Allow {
+    /// Run an unstable design (bench experiments only).
+    pub unstable: bool,
+    /// Run a design whose noise amplification is above the thesis's limit of 20.
+    pub high_noise: bool,
+}
+
+impl Report {
+    /// Why the design must not run, given what is allowed (None: it may run).
+    pub fn refusal(&self, allow: Allow) -> Option<String> {
+        if !self.stable && !allow.unstable {
+            return Some(self.verdict.clone());
+        }
+        if !self.noise_ok && !allow.high_noise {
+            return Some(format!(
+                "noise amplification max|Q Q_D(jw)|/|Q Q_D(0)| = {:.3} is above the thesis's limit of {NOISE_LIMIT} (absolute peak {:.3} plant units per m/s of speed noise)",
+                self.noise_amplification, self.noise_gain_peak
+            ));
+        }
+        None
     }
 }
 

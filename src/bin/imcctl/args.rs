@@ -49,10 +49,16 @@ pub struct DesignArgs {
 impl DesignArgs {
     /// The design request these flags describe.
     pub fn spec(&self) -> anyhow::Result<DesignSpec> {
-        let mut s = match (&self.preset, &self.config) {
-            (Some(p), _) => p.spec(),
+        Ok(self.spec_and_acceptance()?.0)
+    }
+
+    /// The design request, and whether the `--config` file's `[control]` explicitly accepts
+    /// a noise amplification above the thesis's limit (`allow_high_noise = true`).
+    pub fn spec_and_acceptance(&self) -> anyhow::Result<(DesignSpec, bool)> {
+        let (mut s, allow_high_noise) = match (&self.preset, &self.config) {
+            (Some(p), _) => (p.spec(), false),
             (None, Some(path)) => control_section(path)?,
-            (None, None) => Preset::Recommended.spec(),
+            (None, None) => (Preset::Recommended.spec(), false),
         };
         if let Some(v) = self.plant {
             s.plant = v;
@@ -84,13 +90,14 @@ impl DesignArgs {
         if let Some(v) = self.rate {
             s.rate_hz = v;
         }
-        Ok(s)
+        Ok((s, allow_high_noise))
     }
 }
 
-/// The `[control]` table of a daemon config file, as a design request. Keys the daemon adds
-/// beyond the design itself (`allow_unstable`) are ignored here.
-fn control_section(path: &std::path::Path) -> anyhow::Result<DesignSpec> {
+/// The `[control]` table of a daemon config file, as a design request, with its
+/// `allow_high_noise`. `allow_unstable` is ignored here: `imcctl design` always exits 2 for
+/// an unstable design.
+fn control_section(path: &std::path::Path) -> anyhow::Result<(DesignSpec, bool)> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut doc: toml::Table = toml::from_str(&text)
@@ -101,7 +108,16 @@ fn control_section(path: &std::path::Path) -> anyhow::Result<DesignSpec> {
         None => toml::Table::new(),
     };
     control.remove("allow_unstable");
-    toml::Value::Table(control)
+    let allow_high_noise = match control.remove("allow_high_noise") {
+        None => false,
+        Some(toml::Value::Boolean(b)) => b,
+        Some(v) => anyhow::bail!(
+            "{}: control.allow_high_noise: expected true or false, got {v}",
+            path.display()
+        ),
+    };
+    let spec = toml::Value::Table(control)
         .try_into::<DesignSpec>()
-        .map_err(|e| anyhow::anyhow!("{}: control: {}", path.display(), e.message()))
+        .map_err(|e| anyhow::anyhow!("{}: control: {}", path.display(), e.message()))?;
+    Ok((spec, allow_high_noise))
 }

@@ -1,4 +1,5 @@
-//! `[control]`: a [`DesignSpec`] in the words `imcctl design` takes, plus `allow_unstable`.
+//! `[control]`: a [`DesignSpec`] in the words `imcctl design` takes, plus `allow_unstable` and
+//! `allow_high_noise`, the two explicit acceptances of a design validation refuses.
 //!
 //! Keys left out come from `preset` (default `recommended`), so `[control] preset =
 //! "thesis-2dof"` alone is a complete section. `rate_hz` may be left out: the controller is
@@ -17,6 +18,9 @@ pub struct ControlConfig {
     pub design: DesignSpec,
     /// Run a design whose closed loop is not stable (for bench experiments only).
     pub allow_unstable: bool,
+    /// Run a design whose noise amplification is above the thesis's limit of 20 (logged as an
+    /// error at start).
+    pub allow_high_noise: bool,
 }
 
 /// `[control]` as written: every key optional, so the preset can fill the gaps.
@@ -26,6 +30,7 @@ pub(super) struct ControlFile {
     #[serde(deserialize_with = "preset_word")]
     preset: Option<Preset>,
     allow_unstable: Option<bool>,
+    allow_high_noise: Option<bool>,
     plant: Option<ModelChoice>,
     model: Option<ModelChoice>,
     order: Option<usize>,
@@ -77,6 +82,7 @@ impl ControlFile {
         Ok(ControlConfig {
             design,
             allow_unstable: self.allow_unstable.unwrap_or(false),
+            allow_high_noise: self.allow_high_noise.unwrap_or(false),
         })
     }
 }
