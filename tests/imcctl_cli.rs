@@ -195,3 +195,143 @@ fn fig42_is_one_command() {
     );
     assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
 }
+
+/// `imcctl` with its data segment (heap) limited to `mib` MiB, so a run that keeps its
+/// samples in memory fails instead of taking the machine's memory.
+fn imcctl_limited(args: &[&str], mib: u64) -> std::process::Output {
+    use std::os::unix::process::CommandExt;
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_imcctl"));
+    cmd.args(args);
+    let limit = libc::rlimit {
+        rlim_cur: mib << 20,
+        rlim_max: mib << 20,
+    };
+    // SAFETY: setrlimit is async-signal-safe, and it is all the closure does.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::setrlimit(libc::RLIMIT_DATA, &limit) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    cmd.output().expect("imcctl runs")
+}
+
+#[test]
+fn a_long_sim_streams_in_bounded_memory() {
+    // 500001 samples: kept in memory, t,r,y,u,d alone need 20 MB, above the 16 MiB limit.
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("long.csv");
+    for extra in [&[][..], &["--csv", csv.to_str().unwrap()][..]] {
+        let mut args = vec!["sim", "--duration", "5000"];
+        args.extend_from_slice(extra);
+        let out = imcctl_limited(&args, 16);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{extra:?}: {stderr}");
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        // The recommended design's figures: the disturbance at 45 s and its recovery are those
+        // of the 90 s run; the IAE keeps only the tail the longer run adds (next to nothing).
+        assert!(stdout.contains("recovery (2 %) 14.27 s"), "{stdout}");
+        assert!(!stdout.contains("DIVERGED"), "{stdout}");
+    }
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.lines().count(), 1 + 500_001);
+    assert_eq!(text.lines().next(), Some("t,r,y,u,d"));
+    assert!(text.lines().last().unwrap().starts_with("5000,1,"));
+}
+
+#[test]
+fn absurd_sims_are_refused_in_one_line() {
+    for args in [
+        vec!["sim", "--duration", "1e9"],
+        vec!["sim", "--duration", "1e7"],
+        vec!["sim", "--rate", "1e9"],
+        vec!["sim", "--duration", "1e300"],
+        vec!["sim", "--delay-samples", "100000000000"],
+    ] {
+        let out = imcctl_limited(&args, 256);
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+        assert_eq!(lines.len(), 1, "{args:?}: {err}");
+        assert!(lines[0].starts_with("imcctl: "), "{args:?}: {err}");
+        assert!(
+            lines[0].contains("above the limit") && lines[0].len() < 200,
+            "{args:?}: {err}"
+        );
+        assert!(!err.contains("memory allocation") && !err.contains("backtrace"));
+    }
+    let out = imcctl(&["sim", "--help"]);
+    let help = String::from_utf8_lossy(&out.stdout);
+    assert!(help.contains("at most 100000000"), "{help}");
+}
+
+#[test]
+fn streamed_sim_figures_are_the_stored_ones_to_the_bit() {
+    // `imcctl sim --json` of the implementation that kept every sample (commit 165ad04),
+    // pinned: streaming changes no figure, not even in the last digit.
+    let cases: [(&[&str], &str); 3] = [
+        (
+            &["--preset", "recommended"],
+            r#"{
+  "iae": 10.403611302127663,
+  "ise": 9.142441783472202,
+  "overshoot_pct": 0.012065503332880922,
+  "settling_time_s": 8.77,
+  "disturbance_peak_mps": 1.3585552170346853,
+  "recovery_time_s": 14.269999999999996,
+  "iae_after_disturbance": 7.402011329915847,
+  "u_peak": 0.778205510672286,
+  "diverged_at_s": null
+}"#,
+        ),
+        (
+            &["--preset", "thesis-2dof"],
+            r#"{
+  "iae": 1803648.5239192373,
+  "ise": 801791608584.2606,
+  "overshoot_pct": 102543560.94209482,
+  "settling_time_s": null,
+  "disturbance_peak_mps": 0.0,
+  "recovery_time_s": 0.0,
+  "iae_after_disturbance": 0.0,
+  "u_peak": 47314536.59729903,
+  "diverged_at_s": 33.76
+}"#,
+        ),
+        (
+            &[
+                "--preset",
+                "thesis-1dof",
+                "--disturbance",
+                "output",
+                "--u-max",
+                "0.5",
+                "--delay-samples",
+                "2",
+            ],
+            r#"{
+  "iae": 20.514683772650596,
+  "ise": 35.91377116771195,
+  "overshoot_pct": 2.8092919596502286,
+  "settling_time_s": null,
+  "disturbance_peak_mps": 2.6987453129069916,
+  "recovery_time_s": 11.240000000000002,
+  "iae_after_disturbance": 15.961509859647398,
+  "u_peak": 76.47581096959054,
+  "diverged_at_s": null
+}"#,
+        ),
+    ];
+    for (flags, want) in cases {
+        let mut args = vec!["sim", "--json"];
+        args.extend_from_slice(flags);
+        let out = imcctl(&args);
+        assert_eq!(
+            String::from_utf8_lossy(&out.stdout).trim(),
+            want,
+            "{flags:?}"
+        );
+    }
+}

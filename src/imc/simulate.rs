@@ -100,11 +100,86 @@ pub struct SimFigures {
 
 const DIVERGED: f64 = 1e6;
 
-/// Runs `scenario` on `design` with the design's plant in the loop.
+/// The most samples one run may have (duration x rate + 1) when streamed
+/// ([`simulate_each`]): past it a run takes hours and its CSV tens of gigabytes.
+pub const MAX_SAMPLES: u64 = 100_000_000;
+
+/// The most samples [`simulate`] keeps in memory (5 x 8 bytes each: 400 MB).
+pub const MAX_STORED_SAMPLES: u64 = 10_000_000;
+
+/// The longest transport delay a run may have, samples (the delay line is kept in memory).
+pub const MAX_DELAY_SAMPLES: usize = 1_000_000;
+
+/// One sample of a run, as [`SimOutput`] stores it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    /// Time, s.
+    pub t: f64,
+    /// Set point, m/s.
+    pub r: f64,
+    /// Measured speed (with any output disturbance), m/s.
+    pub y: f64,
+    /// Applied command before any input disturbance is added, plant units.
+    pub u: f64,
+    /// Disturbance.
+    pub d: f64,
+}
+
+/// The number of samples `scenario` has at `design`'s rate, refused past `limit`.
+fn sample_count(design: &Design, scenario: &Scenario, limit: u64) -> Result<usize, DesignError> {
+    let n = (scenario.duration_s / design.period_s()).round() + 1.0;
+    if !(n.is_finite() && n <= limit as f64) {
+        return Err(DesignError::Parameter(format!(
+            "{} s at {} Hz is {n:.3e} samples, above the limit of {limit} per run: shorten the duration or lower the rate",
+            short(scenario.duration_s),
+            short(design.spec.rate_hz)
+        )));
+    }
+    if scenario.delay_samples > MAX_DELAY_SAMPLES {
+        return Err(DesignError::Parameter(format!(
+            "a delay of {} samples is above the limit of {MAX_DELAY_SAMPLES}",
+            scenario.delay_samples
+        )));
+    }
+    Ok(n as usize)
+}
+
+/// `x` as written, or in scientific notation when that would be a long line of digits.
+fn short(x: f64) -> String {
+    if x.abs() < 1e9 {
+        x.to_string()
+    } else {
+        format!("{x:e}")
+    }
+}
+
+/// Runs `scenario` on `design` with the design's plant in the loop, keeping every sample
+/// (at most [`MAX_STORED_SAMPLES`]; [`simulate_each`] streams longer runs).
 pub fn simulate(
     design: &Design,
     scenario: &Scenario,
 ) -> Result<(SimOutput, SimFigures), DesignError> {
+    validate_scenario(scenario)?;
+    let n = sample_count(design, scenario, MAX_STORED_SAMPLES)?;
+    let mut out = SimOutput {
+        t: Vec::with_capacity(n),
+        r: Vec::with_capacity(n),
+        y: Vec::with_capacity(n),
+        u: Vec::with_capacity(n),
+        d: Vec::with_capacity(n),
+    };
+    let figs = simulate_each(design, scenario, |s: &Sample| -> Result<(), DesignError> {
+        out.t.push(s.t);
+        out.r.push(s.r);
+        out.y.push(s.y);
+        out.u.push(s.u);
+        out.d.push(s.d);
+        Ok(())
+    })?;
+    Ok((out, figs))
+}
+
+fn validate_scenario(scenario: &Scenario) -> Result<(), DesignError> {
     if !(scenario.duration_s.is_finite() && scenario.duration_s > 0.0) {
         return Err(DesignError::Parameter(
             "duration must be a positive number of seconds".into(),
@@ -117,23 +192,31 @@ pub fn simulate(
             )));
         }
     }
+    Ok(())
+}
+
+/// Runs `scenario` on `design` in constant memory: hands each sample to `on_sample` as it is
+/// made and computes the figures online (the same figures, to the bit, as [`figures`] of the
+/// stored run). At most [`MAX_SAMPLES`] samples; a run that diverges stops at that sample.
+pub fn simulate_each<E: From<DesignError>>(
+    design: &Design,
+    scenario: &Scenario,
+    mut on_sample: impl FnMut(&Sample) -> Result<(), E>,
+) -> Result<SimFigures, E> {
+    validate_scenario(scenario)?;
+    let n = sample_count(design, scenario, MAX_SAMPLES)?;
     let ts = design.period_s();
     let mut ctrl = Controller::new(design)?;
-    let mut plant = c2d_zoh(&Ss::from_tf(&design.plant)?, ts)?.state()?;
+    let mut plant = c2d_zoh(&Ss::from_tf(&design.plant).map_err(DesignError::from)?, ts)
+        .and_then(|p| p.state())
+        .map_err(DesignError::from)?;
     if plant.feedthrough() != 0.0 {
-        return Err(DesignError::Parameter(
-            "the plant in the loop must be strictly proper".into(),
-        ));
+        return Err(
+            DesignError::Parameter("the plant in the loop must be strictly proper".into()).into(),
+        );
     }
-    let n = (scenario.duration_s / ts).round() as usize + 1;
-    let mut out = SimOutput {
-        t: Vec::with_capacity(n),
-        r: Vec::with_capacity(n),
-        y: Vec::with_capacity(n),
-        u: Vec::with_capacity(n),
-        d: Vec::with_capacity(n),
-    };
     let mut delay = std::collections::VecDeque::from(vec![0.0; scenario.delay_samples]);
+    let mut figs = FigureAccumulator::new(scenario, ts);
     let mut diverged = false;
     for k in 0..n {
         let t = k as f64 * ts;
@@ -159,93 +242,144 @@ pub fn simulate(
         delay.push_back(u);
         let u_plant = delay.pop_front().unwrap_or(u);
         plant.commit(u_plant + d_in);
-        out.t.push(t);
-        out.r.push(r);
-        out.y.push(y);
-        out.u.push(u);
-        out.d.push(d);
+        let sample = Sample { t, r, y, u, d };
+        figs.push(&sample);
+        on_sample(&sample)?;
         if !(y.is_finite() && y.abs() < DIVERGED) {
             diverged = true;
             break;
         }
     }
-    let figs = figures(&out, scenario, ts, diverged);
-    Ok((out, figs))
+    Ok(figs.finish(diverged))
+}
+
+/// The figures of merit computed online, one sample at a time, in constant memory.
+#[derive(Clone, Debug)]
+pub struct FigureAccumulator {
+    step: f64,
+    band: f64,
+    ts: f64,
+    td: f64,
+    iae: f64,
+    ise: f64,
+    iae_d: f64,
+    peak_y: f64,
+    dpeak: f64,
+    upeak: f64,
+    last_out_before: Option<f64>,
+    last_out_after: Option<f64>,
+    end: Option<f64>,
+}
+
+impl FigureAccumulator {
+    /// For a run of `sc` (set-point step at t = 0, disturbance as in `sc`) sampled every `ts`.
+    pub fn new(sc: &Scenario, ts: f64) -> FigureAccumulator {
+        let step = sc.setpoint;
+        let band = 0.02
+            * if step != 0.0 {
+                step.abs()
+            } else {
+                sc.disturbance_size.abs().max(1e-9)
+            };
+        FigureAccumulator {
+            step,
+            band,
+            ts,
+            td: if sc.disturbance == DisturbanceKind::None {
+                f64::INFINITY
+            } else {
+                sc.disturbance_time_s
+            },
+            iae: 0.0,
+            ise: 0.0,
+            iae_d: 0.0,
+            peak_y: f64::NEG_INFINITY,
+            dpeak: 0.0,
+            upeak: 0.0,
+            last_out_before: None,
+            last_out_after: None,
+            end: None,
+        }
+    }
+
+    /// Takes the next sample.
+    pub fn push(&mut self, s: &Sample) {
+        self.end = Some(s.t);
+        let (t, e) = (s.t, s.r - s.y);
+        // A recorded run has no set point while disengaged: nothing to measure there.
+        if s.r.is_nan() || s.y.is_nan() {
+            return;
+        }
+        let ts = self.ts;
+        self.iae += e.abs() * ts;
+        self.ise += e * e * ts;
+        self.upeak = self.upeak.max(s.u.abs());
+        if t < self.td {
+            self.peak_y = self.peak_y.max(s.y * self.step.signum());
+            if e.abs() > self.band {
+                self.last_out_before = Some(t);
+            }
+        } else {
+            self.iae_d += e.abs() * ts;
+            self.dpeak = self.dpeak.max(e.abs());
+            if e.abs() > self.band {
+                self.last_out_after = Some(t);
+            }
+        }
+    }
+
+    /// The figures of the samples taken; `diverged`: the run was stopped as unstable.
+    pub fn finish(&self, diverged: bool) -> SimFigures {
+        let (ts, td, step) = (self.ts, self.td, self.step);
+        let end = self.end.unwrap_or(0.0);
+        let recovery = if td.is_finite() {
+            match self.last_out_after {
+                None => Some(0.0),
+                Some(t) if end - t > 5.0 * ts => Some(t + ts - td),
+                Some(_) => None,
+            }
+        } else {
+            None
+        };
+        let settling = match self.last_out_before {
+            None => Some(0.0),
+            Some(t) if t + ts < td.min(end) => Some(t + ts),
+            Some(_) => None,
+        };
+        SimFigures {
+            iae: self.iae,
+            ise: self.ise,
+            overshoot_pct: if step != 0.0 {
+                ((self.peak_y - step.abs()) / step.abs() * 100.0).max(0.0)
+            } else {
+                0.0
+            },
+            settling_time_s: settling,
+            disturbance_peak_mps: self.dpeak,
+            recovery_time_s: recovery,
+            iae_after_disturbance: self.iae_d,
+            u_peak: self.upeak,
+            diverged_at_s: if diverged || !self.iae.is_finite() {
+                Some(end)
+            } else {
+                None
+            },
+        }
+    }
 }
 
 /// Figures of merit of a sampled run `o` (uniform sample time `ts`, set-point step at t = 0
 /// of size `sc.setpoint`, disturbance as in `sc`): also used on runs recorded from a bus.
 pub fn figures(o: &SimOutput, sc: &Scenario, ts: f64, diverged: bool) -> SimFigures {
-    let step = sc.setpoint;
-    let band = 0.02
-        * if step != 0.0 {
-            step.abs()
-        } else {
-            sc.disturbance_size.abs().max(1e-9)
-        };
-    let (mut iae, mut ise, mut iae_d, mut peak_y, mut dpeak, mut upeak) =
-        (0.0, 0.0, 0.0, f64::NEG_INFINITY, 0.0_f64, 0.0_f64);
-    let mut last_out_before: Option<f64> = None;
-    let mut last_out_after: Option<f64> = None;
-    let td = if sc.disturbance == DisturbanceKind::None {
-        f64::INFINITY
-    } else {
-        sc.disturbance_time_s
-    };
+    let mut acc = FigureAccumulator::new(sc, ts);
     for k in 0..o.t.len() {
-        let (t, e) = (o.t[k], o.r[k] - o.y[k]);
-        // A recorded run has no set point while disengaged: nothing to measure there.
-        if o.r[k].is_nan() || o.y[k].is_nan() {
-            continue;
-        }
-        iae += e.abs() * ts;
-        ise += e * e * ts;
-        upeak = upeak.max(o.u[k].abs());
-        if t < td {
-            peak_y = peak_y.max(o.y[k] * step.signum());
-            if e.abs() > band {
-                last_out_before = Some(t);
-            }
-        } else {
-            iae_d += e.abs() * ts;
-            dpeak = dpeak.max(e.abs());
-            if e.abs() > band {
-                last_out_after = Some(t);
-            }
-        }
+        acc.push(&Sample {
+            t: o.t[k],
+            r: o.r[k],
+            y: o.y[k],
+            u: o.u[k],
+            d: o.d[k],
+        });
     }
-    let end = o.t.last().copied().unwrap_or(0.0);
-    let recovery = if td.is_finite() {
-        match last_out_after {
-            None => Some(0.0),
-            Some(t) if end - t > 5.0 * ts => Some(t + ts - td),
-            Some(_) => None,
-        }
-    } else {
-        None
-    };
-    let settling = match last_out_before {
-        None => Some(0.0),
-        Some(t) if t + ts < td.min(end) => Some(t + ts),
-        Some(_) => None,
-    };
-    SimFigures {
-        iae,
-        ise,
-        overshoot_pct: if step != 0.0 {
-            ((peak_y - step.abs()) / step.abs() * 100.0).max(0.0)
-        } else {
-            0.0
-        },
-        settling_time_s: settling,
-        disturbance_peak_mps: dpeak,
-        recovery_time_s: recovery,
-        iae_after_disturbance: iae_d,
-        u_peak: upeak,
-        diverged_at_s: if diverged || !iae.is_finite() {
-            Some(end)
-        } else {
-            None
-        },
-    }
+    acc.finish(diverged)
 }

@@ -9,4 +9,4 @@ pub mod replay;
 pub mod summary;
 pub mod trace;
 
-pub use trace::{Trace, TraceError};
+pub use trace::{CsvWriter, Trace, TraceError};

@@ -44,7 +44,60 @@ fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// The most samples of one trace a plot draws: a longer trace is decimated to this many,
+/// keeping each bucket's extremes of y and u so that peaks and oscillation stay visible.
+pub const MAX_PLOT_POINTS: usize = 20_000;
+
+/// `tr` with at most `max` samples (max >= 8): the first and last samples, and in each of
+/// max / 4 - 1 equal buckets the samples of least and greatest y and u, in time order.
+pub fn decimate(tr: &Trace, max: usize) -> Trace {
+    let n = tr.len();
+    if n <= max {
+        return tr.clone();
+    }
+    let buckets = (max / 4).saturating_sub(1).max(1);
+    let mut keep: Vec<usize> = vec![0];
+    for b in 0..buckets {
+        let (lo, hi) = (
+            b * n / buckets,
+            ((b + 1) * n / buckets).max(b * n / buckets + 1),
+        );
+        let ext = |v: &[f64], greater: bool| {
+            (lo..hi).filter(|&k| v[k].is_finite()).reduce(|a, k| {
+                if (v[k] > v[a]) == greater && v[k] != v[a] {
+                    k
+                } else {
+                    a
+                }
+            })
+        };
+        let mut idx: Vec<usize> = [
+            ext(&tr.y, false),
+            ext(&tr.y, true),
+            ext(&tr.u, false),
+            ext(&tr.u, true),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        idx.sort_unstable();
+        idx.dedup();
+        keep.extend(idx);
+    }
+    keep.push(n - 1);
+    keep.dedup();
+    let mut out = Trace {
+        label: tr.label.clone(),
+        ..Trace::default()
+    };
+    for k in keep {
+        out.push(tr.t[k], tr.r[k], tr.y[k], tr.u[k], tr.d[k]);
+    }
+    out
+}
+
 /// Draws `traces` into a PNG at `path`, `width` x `height` pixels, with `title` on top.
+/// Each trace is drawn from at most [`MAX_PLOT_POINTS`] samples ([`decimate`]).
 pub fn plot_traces(
     traces: &[Trace],
     path: &Path,
@@ -58,6 +111,11 @@ pub fn plot_traces(
     if traces.is_empty() || traces.iter().all(|t| t.is_empty()) {
         return Err(err("no samples to plot".into()));
     }
+    let decimated: Vec<Trace> = traces
+        .iter()
+        .map(|t| decimate(t, MAX_PLOT_POINTS))
+        .collect();
+    let traces = &decimated[..];
     register_font();
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
@@ -154,6 +212,27 @@ pub fn plot_traces(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn decimation_is_bounded_and_keeps_the_extremes() {
+        let mut a = Trace::default();
+        let n = 1_000_003;
+        for k in 0..n {
+            let t = k as f64 * 0.01;
+            // A spike in y and in u at odd places, which a plain stride would skip.
+            let y = if k == 123_457 { 9.0 } else { (t * 0.1).sin() };
+            let u = if k == 777_771 { -7.0 } else { (t * 0.3).cos() };
+            a.push(t, 1.0, y, u, 0.0);
+        }
+        let d = decimate(&a, MAX_PLOT_POINTS);
+        assert!(d.len() <= MAX_PLOT_POINTS, "{}", d.len());
+        assert!(d.t.windows(2).all(|w| w[0] < w[1]), "time order");
+        assert_eq!((d.t[0], *d.t.last().unwrap()), (a.t[0], a.t[n - 1]));
+        assert!(d.y.contains(&9.0) && d.u.contains(&-7.0));
+        // Short traces are drawn whole.
+        let short = decimate(&d, MAX_PLOT_POINTS);
+        assert_eq!(short, d);
+    }
 
     #[test]
     fn writes_a_png() {

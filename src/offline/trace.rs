@@ -71,10 +71,8 @@ impl Trace {
     pub fn write_csv(&self, mut w: impl Write) -> std::io::Result<()> {
         writeln!(w, "{HEADER}")?;
         for k in 0..self.len() {
-            writeln!(
-                w,
-                "{},{},{},{},{}",
-                self.t[k], self.r[k], self.y[k], self.u[k], self.d[k]
+            write_row(
+                &mut w, self.t[k], self.r[k], self.y[k], self.u[k], self.d[k],
             )?;
         }
         w.flush()
@@ -170,6 +168,53 @@ impl Trace {
     }
 }
 
+fn write_row(w: &mut impl Write, t: f64, r: f64, y: f64, u: f64, d: f64) -> std::io::Result<()> {
+    writeln!(w, "{t},{r},{y},{u},{d}")
+}
+
+/// A trace CSV written a row at a time, so a run of any length needs no memory for its
+/// samples. The rows are those [`Trace::write_csv`] writes.
+pub struct CsvWriter {
+    path: String,
+    w: std::io::BufWriter<std::fs::File>,
+}
+
+impl CsvWriter {
+    /// Creates `path` and writes the header.
+    pub fn create(path: &Path) -> Result<CsvWriter, TraceError> {
+        let name = path.display().to_string();
+        let f = std::fs::File::create(path).map_err(|source| TraceError::Io {
+            path: name.clone(),
+            source,
+        })?;
+        let mut w = CsvWriter {
+            path: name,
+            w: std::io::BufWriter::new(f),
+        };
+        let r = writeln!(w.w, "{HEADER}");
+        r.map_err(|e| w.io(e))?;
+        Ok(w)
+    }
+
+    fn io(&self, source: std::io::Error) -> TraceError {
+        TraceError::Io {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// Appends one sample.
+    pub fn push(&mut self, t: f64, r: f64, y: f64, u: f64, d: f64) -> Result<(), TraceError> {
+        write_row(&mut self.w, t, r, y, u, d).map_err(|e| self.io(e))
+    }
+
+    /// Flushes the file; a write error that the buffer held back shows here.
+    pub fn finish(mut self) -> Result<(), TraceError> {
+        let r = self.w.flush();
+        r.map_err(|e| self.io(e))
+    }
+}
+
 impl Trace {
     /// A trace from a simulation run.
     pub fn from_sim(o: &crate::imc::simulate::SimOutput, label: &str) -> Trace {
@@ -199,6 +244,26 @@ mod tests {
         assert_eq!(back.y, t.y);
         assert_eq!(back.u, t.u);
         assert_eq!(back.label, "x");
+    }
+
+    #[test]
+    fn the_streamed_csv_is_the_stored_one() {
+        let mut t = Trace::default();
+        t.push(0.0, 1.0, 0.1, -0.458, 0.0);
+        t.push(0.01, 1.0, 1.0 / 3.0, 1e-17, f64::NAN);
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.csv"), dir.path().join("b.csv"));
+        t.save(&a).unwrap();
+        let mut w = CsvWriter::create(&b).unwrap();
+        for k in 0..t.len() {
+            w.push(t.t[k], t.r[k], t.y[k], t.u[k], t.d[k]).unwrap();
+        }
+        w.finish().unwrap();
+        assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        let e = CsvWriter::create(Path::new("/nonexistent/x.csv"))
+            .err()
+            .unwrap();
+        assert!(e.to_string().starts_with("/nonexistent/x.csv: "), "{e}");
     }
 
     #[test]

@@ -1,16 +1,19 @@
 //! `imcctl sim`: the closed loop with the chosen plant in the loop, written as CSV
-//! (`t,r,y,u,d`), with IAE, ISE, overshoot, settling and recovery figures on stdout.
+//! (`t,r,y,u,d`), with IAE, ISE, overshoot, settling and recovery figures on stdout. The run
+//! is streamed: samples go to the CSV as they are made and the figures are computed online,
+//! so memory does not grow with the run's length.
 
 use std::path::PathBuf;
 
-use imcd::imc::simulate::{simulate, DisturbanceKind, Scenario};
+use imcd::imc::simulate::{simulate_each, DisturbanceKind, Sample, Scenario, MAX_SAMPLES};
 use imcd::imc::Design;
-use imcd::offline::Trace;
+use imcd::offline::CsvWriter;
 
 use super::args::DesignArgs;
 
 /// Arguments of `imcctl sim`.
 #[derive(clap::Args)]
+#[command(after_help = SAMPLE_LIMIT_HELP)]
 pub struct Args {
     #[command(flatten)]
     design: DesignArgs,
@@ -46,6 +49,16 @@ pub struct Args {
     json: bool,
 }
 
+/// The run's size limit, for `--help`.
+const SAMPLE_LIMIT_HELP: &str = concat!(
+    "A run has duration x rate + 1 samples, at most 100000000 (1e8: 11.6 days at 100 Hz); ",
+    "a longer one is refused. The run is streamed (constant memory); a --csv of 1e8 rows is ",
+    "about 5 GB."
+);
+
+// The help text states the library's limit: keep them together.
+const _: () = assert!(MAX_SAMPLES == 100_000_000);
+
 fn parse_disturbance(s: &str) -> Result<DisturbanceKind, String> {
     match s {
         "input" => Ok(DisturbanceKind::Input),
@@ -71,9 +84,18 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         u_max: args.u_max,
         delay_samples: args.delay_samples,
     };
-    let (out, figs) = simulate(&design, &sc)?;
-    if let Some(path) = &args.csv {
-        Trace::from_sim(&out, "sim").save(path)?;
+    let mut csv = match &args.csv {
+        Some(path) => Some(CsvWriter::create(path)?),
+        None => None,
+    };
+    let figs = simulate_each(&design, &sc, |s: &Sample| -> anyhow::Result<()> {
+        if let Some(w) = &mut csv {
+            w.push(s.t, s.r, s.y, s.u, s.d)?;
+        }
+        Ok(())
+    })?;
+    if let Some(w) = csv {
+        w.finish()?;
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&figs)?);
