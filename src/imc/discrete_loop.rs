@@ -346,6 +346,43 @@ mod tests {
     }
 
     #[test]
+    fn the_discrete_controller_amplifies_noise_as_the_continuous_one() {
+        // Tustin maps the whole jw axis onto the unit circle, so the sup of |Q Q_D| over the
+        // circle relative to z = 1 is the continuous figure the report judges by.
+        for lambda_d in [1.5, 0.2] {
+            let d = crate::imc::Design::new(&DesignSpec {
+                lambda_d,
+                ..Preset::Recommended.spec()
+            })
+            .unwrap();
+            let ts = d.period_s();
+            let tf = |g: &Tf| {
+                c2d_tustin_ss(&Ss::from_tf(g).unwrap(), ts)
+                    .unwrap()
+                    .to_tf()
+                    .unwrap()
+            };
+            let (q, qd) = (tf(&d.q), tf(&d.qd.as_ref().unwrap().qd));
+            let h = |z: Complex64| (q.eval_z(z) * qd.eval_z(z)).norm();
+            let h0 = h(Complex64::new(1.0, 0.0));
+            let peak = (1..=200_000)
+                .map(|k| {
+                    h(Complex64::from_polar(
+                        1.0,
+                        std::f64::consts::PI * k as f64 / 200_000.0,
+                    ))
+                })
+                .fold(0.0, f64::max);
+            let rel = peak / h0;
+            assert!(
+                (rel - d.noise_amplification).abs() < 1e-3 * d.noise_amplification,
+                "lambda_d {lambda_d}: discrete {rel} vs {}",
+                d.noise_amplification
+            );
+        }
+    }
+
+    #[test]
     fn the_matrix_reproduces_the_simulation() {
         // The step response of x' = A x + B r, y = C x is the one simulate() gets from the
         // controller itself and the ZOH plant, with and without delay.
