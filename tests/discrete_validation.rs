@@ -70,6 +70,19 @@ fn check_config_and_start_refuse_a_design_unstable_at_the_loop_rate() {
         );
         assert!(line.contains("allow_unstable"), "{line}");
     }
+    // Allowing the instability does not allow its noise amplification (258331 here).
+    let cfg = config(
+        dir.path(),
+        "fast-unstable-allowed.toml",
+        "lambda = 0.005\nlambda_d = 0.005\nallow_unstable = true",
+    );
+    let out = imcd(&cfg, &["--check-config"]);
+    assert_eq!(out.status.code(), Some(78), "{}", text(&out.stderr));
+    let line = one_line(&out.stderr);
+    assert!(
+        line.contains("noise amplification") && line.contains("allow_high_noise"),
+        "{line}"
+    );
     // Bench experiments may still run it, and the report says so.
     let cfg = config(
         dir.path(),

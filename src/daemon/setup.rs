@@ -87,7 +87,7 @@ pub fn prepare(cfg: &Config) -> Result<Prepared, PrepareError> {
         high_noise: cfg.control.allow_high_noise,
     };
     if let Some(reason) = report.validation.refusal(allow) {
-        return Err(if report.validation.stable {
+        return Err(if report.validation.stable || allow.unstable {
             PrepareError::HighNoise { reason }
         } else {
             PrepareError::Unstable {
