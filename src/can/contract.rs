@@ -53,10 +53,12 @@ pub mod fault {
     pub const CONFIG: u16 = 1 << 9;
     /// The controller produced a non-finite command.
     pub const CONTROLLER: u16 = 1 << 10;
-    /// Every defined bit (bits 11..15 are reserved, sent as 0).
-    pub const ALL: u16 = 0x07FF;
+    /// imcd's frames were all dropped on send for too long.
+    pub const SEND_FAILED: u16 = 1 << 11;
+    /// Every defined bit (bits 12..15 are reserved, sent as 0).
+    pub const ALL: u16 = 0x0FFF;
     /// Bit names in bit order, as the DBC comment gives them.
-    pub const NAMES: [&str; 11] = [
+    pub const NAMES: [&str; 12] = [
         "STALE_INPUT",
         "CRC",
         "COUNTER",
@@ -68,6 +70,7 @@ pub mod fault {
         "FOREIGN_SENDER",
         "CONFIG",
         "CONTROLLER",
+        "SEND_FAILED",
     ];
 }
 
@@ -231,6 +234,7 @@ mod tests {
             fault::FOREIGN_SENDER,
             fault::CONFIG,
             fault::CONTROLLER,
+            fault::SEND_FAILED,
         ];
         assert_eq!(bits.iter().fold(0, |a, b| a | b), fault::ALL);
         let cruise = dbc.message(message::CRUISE_CMD).expect("cruise");

@@ -36,6 +36,9 @@ pub struct LoopHealth {
     pub lateness_us: f64,
     /// The bus interface state.
     pub bus: BusHealth,
+    /// The loop's frames reach the bus (false after every frame was dropped for the
+    /// run-time's tolerance: SEND_FAILED).
+    pub send_ok: bool,
 }
 
 impl LoopHealth {
@@ -45,6 +48,7 @@ impl LoopHealth {
         overruns_total: 0,
         lateness_us: 0.0,
         bus: BusHealth::Ok,
+        send_ok: true,
     };
 }
 
@@ -286,6 +290,7 @@ impl ControlLoop {
             loop_healthy: health.healthy,
             foreign_sender: snap.foreign_sender,
             config_ok: true,
+            send_ok: health.send_ok,
             slip_ratio: snap.slip_ratio,
             measured_speed_mps: snap.speed_mps,
             requested: self.map.request(requested_effort),

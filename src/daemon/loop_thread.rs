@@ -67,7 +67,7 @@ pub(crate) fn run<T: BusTx>(
     stop: &AtomicBool,
     health: Arc<SharedHealth>,
     rx_drops: Arc<AtomicU64>,
-) -> Option<u32> {
+) -> (Option<u32>, ticker::LoopStats) {
     if let Some(p) = opts.fifo_priority {
         super::rt::set_fifo_priority_or_warn(p);
     }
@@ -83,11 +83,11 @@ pub(crate) fn run<T: BusTx>(
         rx_drops,
         send_drops: 0,
     };
+    let mut stats = Box::<ticker::LoopStats>::default();
     match opts.trigger {
         Trigger::Timer => {
             let ticker =
                 Ticker::new(opts.period_ns).unwrap_or_else(|_| unreachable!("validated rate"));
-            let mut stats = Box::<ticker::LoopStats>::default();
             ticker.run(&mut ticker::MonotonicClock, stop, &mut stats, |info| {
                 drain(ev_rx, lp, &mut state);
                 let h = state.health_for(info.overruns_total, info.lateness_ns);
@@ -113,7 +113,7 @@ pub(crate) fn run<T: BusTx>(
     let safe = lp.safe_frame();
     let _ = tx.try_send(&safe);
     tracing::info!(last_state = %lp.state(), "safe command sent; control loop stopped");
-    state.failed
+    (state.failed, *stats)
 }
 
 /// Frame trigger: step when the speed-source frame arrives; if none comes within the
@@ -187,6 +187,7 @@ impl LoopState {
             overruns_total,
             lateness_us: lateness_ns as f64 / 1000.0,
             bus: self.bus,
+            send_ok: true,
         }
     }
 

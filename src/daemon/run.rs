@@ -135,7 +135,7 @@ pub fn run(cfg: &Config, prepared: &Prepared) -> Result<(), RunError> {
             cfg.bus.interface, cfg.run_loop.rate_hz
         ));
     }
-    let result = run_on(bus, lp, &opts, to_monotonic, stop.clone(), health);
+    let result = run_on(bus, lp, &opts, to_monotonic, stop.clone(), health).map(|_| ());
     stop.store(true, Ordering::Release);
     if let Some(n) = &notifier {
         let _ = n.stopping();
@@ -144,6 +144,13 @@ pub fn run(cfg: &Config, prepared: &Prepared) -> Result<(), RunError> {
         let _ = w.join();
     }
     result
+}
+
+/// How a run ended well.
+#[derive(Clone, Debug, Default)]
+pub struct RunReport {
+    /// The control thread's timing record.
+    pub stats: super::ticker::LoopStats,
 }
 
 /// Runs the receive and control threads over `bus` until `stop` is set or SIGTERM/SIGINT
@@ -157,7 +164,7 @@ pub fn run_on<B: Bus>(
     stamp: fn(u64) -> u64,
     stop: Arc<AtomicBool>,
     health: Arc<SharedHealth>,
-) -> Result<(), RunError> {
+) -> Result<RunReport, RunError> {
     let (tx, rx) = bus.split();
     let rx_drops = Arc::new(AtomicU64::new(0));
     let (ev_tx, ev_rx) = sync_channel::<Event>(CHANNEL);
@@ -169,12 +176,12 @@ pub fn run_on<B: Bus>(
         .name("imcd-loop".into())
         .spawn(move || loop_thread::run(&mut lp, &tx, &ev_rx, &opts, &loop_stop, health, rx_drops))
         .map_err(|e| RunError::Thread("control loop", e))?;
-    let failed = handle.join().unwrap_or(None);
+    let (failed, stats) = handle.join().unwrap_or_default();
     stop.store(true, Ordering::Release);
     let _ = rx_thread.join();
     match failed {
         Some(n) => Err(RunError::DeadlineMiss(n)),
-        None => Ok(()),
+        None => Ok(RunReport { stats }),
     }
 }
 

@@ -23,6 +23,7 @@ mod tests {
             (FaultBits::FOREIGN_SENDER, fault::FOREIGN_SENDER),
             (FaultBits::CONFIG, fault::CONFIG),
             (FaultBits::CONTROLLER, fault::CONTROLLER),
+            (FaultBits::SEND_FAILED, fault::SEND_FAILED),
         ];
         let mut all = 0;
         for (s, c) in pairs {

@@ -37,10 +37,12 @@ impl FaultBits {
     pub const CONFIG: Self = Self(1 << 9);
     /// The controller's request is not finite (NaN or infinite).
     pub const CONTROLLER: Self = Self(1 << 10);
+    /// Every frame imcd sent was dropped for too long (the daemon's send supervision).
+    pub const SEND_FAILED: Self = Self(1 << 11);
     /// Every bit that is a fault (all but [`FaultBits::BRAKE_PEDAL`]).
-    pub const FAULTS: Self = Self(0b111_1110_1111);
+    pub const FAULTS: Self = Self(0b1111_1110_1111);
 
-    const NAMES: [(Self, &'static str); 11] = [
+    const NAMES: [(Self, &'static str); 12] = [
         (Self::STALE_INPUT, "STALE_INPUT"),
         (Self::CRC, "CRC"),
         (Self::COUNTER, "COUNTER"),
@@ -52,6 +54,7 @@ impl FaultBits {
         (Self::FOREIGN_SENDER, "FOREIGN_SENDER"),
         (Self::CONFIG, "CONFIG"),
         (Self::CONTROLLER, "CONTROLLER"),
+        (Self::SEND_FAILED, "SEND_FAILED"),
     ];
 
     /// The raw bits, for the status frame.
@@ -136,6 +139,7 @@ pub(crate) fn detect(inputs: &Inputs, cfg: &EnvelopeConfig) -> FaultBits {
     f |= flag(!inputs.loop_healthy, FaultBits::LOOP_OVERRUN);
     f |= flag(inputs.foreign_sender, FaultBits::FOREIGN_SENDER);
     f |= flag(!inputs.config_ok, FaultBits::CONFIG);
+    f |= flag(!inputs.send_ok, FaultBits::SEND_FAILED);
     // A range check is false for NaN, so NaN speed fails it.
     let speed_ok = (cfg.speed_min_mps..=cfg.speed_max_mps).contains(&inputs.measured_speed_mps);
     let slip_ok = inputs.slip_ratio.is_finite();
@@ -188,7 +192,7 @@ mod tests {
         let cfg = EnvelopeConfig::default();
         let ok = Inputs::nominal();
         assert_eq!(detect(&ok, &cfg), FaultBits::EMPTY);
-        let cases: [(Inputs, FaultBits); 16] = [
+        let cases: [(Inputs, FaultBits); 17] = [
             (
                 Inputs {
                     validity: InputValidity {
@@ -263,6 +267,13 @@ mod tests {
                     ..ok
                 },
                 FaultBits::CONFIG,
+            ),
+            (
+                Inputs {
+                    send_ok: false,
+                    ..ok
+                },
+                FaultBits::SEND_FAILED,
             ),
             (
                 Inputs {

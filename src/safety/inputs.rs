@@ -59,6 +59,9 @@ pub struct Inputs {
     pub foreign_sender: bool,
     /// The loaded configuration and controller design passed their checks.
     pub config_ok: bool,
+    /// The daemon's frames reach the bus: false once every frame was dropped for the daemon's
+    /// tolerance (a SEND_FAILED fault).
+    pub send_ok: bool,
     /// Driven-wheel slip ratio, signed; positive = wheelspin under drive.
     pub slip_ratio: f64,
     /// Measured vehicle speed, m/s.
@@ -79,6 +82,7 @@ impl Inputs {
             loop_healthy: true,
             foreign_sender: false,
             config_ok: true,
+            send_ok: true,
             slip_ratio: 0.0,
             measured_speed_mps: 0.0,
             requested: Request {

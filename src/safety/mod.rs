@@ -8,7 +8,7 @@
 //! # One tick
 //!
 //! 1. Fault bits from the inputs ([`FaultBits`]): the bus layer's validity flags, bus state,
-//!    loop health, foreign sender, config, a measured speed outside
+//!    loop health, foreign sender, config, send health (SEND_FAILED), a measured speed outside
 //!    [`speed_min_mps`, `speed_max_mps`] or any non-finite speed, slip or set speed (RANGE),
 //!    a non-finite request (CONTROLLER).
 //! 2. Engage edge: `engage_request` counts only if it was absent on the previous tick, so a

@@ -458,3 +458,38 @@ fn new_rejects_an_invalid_config() {
         })
     ));
 }
+
+#[test]
+fn send_failure_from_active_faults_latches_and_needs_a_fresh_engage() {
+    let mut e = active_at(0.0, 30.0);
+    let lost = Inputs {
+        send_ok: false,
+        ..wanting(0.0, 30.0)
+    };
+    let first = e.step(&lost);
+    assert_eq!(first.state, State::Fault);
+    assert_eq!(
+        first.event.map(|t| t.cause),
+        Some(Cause::Faults(FaultBits::SEND_FAILED))
+    );
+    assert!(first.fault_bits.contains(FaultBits::SEND_FAILED));
+    assert_eq!(first.command.throttle_pct, 0.0);
+    assert!(!first.command.active);
+    // The brake is released along the ramp, as for any fault.
+    assert!(first.command.brake_pct > 0.0 && first.command.brake_pct < 30.0);
+    let mut out = first;
+    for _ in 1..EnvelopeConfig::default().fault_periods {
+        out = e.step(&lost);
+    }
+    assert_eq!(out.command, e.safe_command());
+    // Sending works again: still latched, and an engage while it failed is refused.
+    let refused = e.step(&Inputs {
+        send_ok: false,
+        ..engage()
+    });
+    assert_eq!(refused.refused, Some(Cause::Faults(FaultBits::SEND_FAILED)));
+    let out = e.step(&OK);
+    assert_eq!(out.state, State::Fault);
+    assert!(out.latched_faults.contains(FaultBits::SEND_FAILED));
+    assert!(e.step(&engage()).engaged_now);
+}
