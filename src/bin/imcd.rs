@@ -80,7 +80,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         print!("{}", check::check_config_report(&cfg, &prepared));
         return Ok(());
     }
-    logging::init(cfg.telemetry.log_format, cli.verbose).context("cannot start logging")?;
+    let _log =
+        logging::init(cfg.telemetry.log_format, cli.verbose).context("cannot start logging")?;
     if !prepared.report.validation.stable {
         tracing::error!(
             "RUNNING AN UNSTABLE DESIGN (control.allow_unstable): {}",
@@ -91,7 +92,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         tracing::info!("stop requested during start-up; nothing was sent");
         return Ok(());
     }
-    run::run(&cfg, &prepared)?;
+    let result = run::run(&cfg, &prepared);
+    let dropped = logging::dropped_lines();
+    if dropped > 0 {
+        tracing::warn!("{dropped} log lines were dropped (the log writer could not keep up)");
+    }
+    result?;
     Ok(())
 }
 

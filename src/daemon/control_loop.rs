@@ -19,7 +19,7 @@
 
 use crate::can::{Dbc, EncodeError, Frame, MessageCodec, Received};
 use crate::imc::{Controller, Design};
-use crate::safety::{BusHealth, Envelope, FaultBits, Inputs, Output, State};
+use crate::safety::{BusHealth, Command, Envelope, FaultBits, Inputs, Output, State};
 
 use super::actuator::{ActuatorMap, RequestMap};
 use super::bus_inputs::{BusInputs, FrameRole, InputSetup, InputSetupError, Snapshot};
@@ -178,6 +178,8 @@ pub struct ControlLoop {
     computed: bool,
     /// A pre-encoded all-zero ACTUATOR_CMD, checked at construction.
     zero_frame: Frame,
+    /// The daemon is stopping: every tick is a cancel, no engage is taken.
+    stopping: bool,
 }
 
 impl ControlLoop {
@@ -217,6 +219,7 @@ impl ControlLoop {
             y0: 0.0,
             u0: 0.0,
             computed: false,
+            stopping: false,
         })
     }
 
@@ -233,6 +236,22 @@ impl ControlLoop {
     /// The supervisor's state.
     pub fn state(&self) -> State {
         self.envelope.state()
+    }
+
+    /// From now on every tick is a cancel and no engage request is taken: on shutdown the
+    /// envelope leaves Active and releases the brake along its ramp, as on a driver's cancel.
+    pub fn begin_stop(&mut self) {
+        self.stopping = true;
+    }
+
+    /// The command the last tick sent (the safe command before the first tick).
+    pub fn last_command(&self) -> Command {
+        self.envelope.last_command()
+    }
+
+    /// The safe command (throttle 0, the hold brake, not active).
+    pub fn safe_command(&self) -> Command {
+        self.envelope.safe_command()
     }
 
     /// The ACTUATOR_CMD frame carrying the safe command (for shutdown).
@@ -282,8 +301,8 @@ impl ControlLoop {
             }
         }
         let inputs = Inputs {
-            engage_request: snap.engage_request,
-            cancel_request: snap.cancel_request,
+            engage_request: snap.engage_request.filter(|_| !self.stopping),
+            cancel_request: snap.cancel_request || self.stopping,
             brake_pedal: snap.brake_pedal,
             validity: snap.validity,
             bus: health.bus,

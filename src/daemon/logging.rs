@@ -5,11 +5,18 @@
 //! as garbage in `journalctl`. Under journald, plain lines also start with a `<N>` syslog
 //! priority, which journald strips and records, so `journalctl -p warning` finds warnings.
 //! The filter is `RUST_LOG` when set, else `info` raised by `-v`.
+//!
+//! Lines are written by a thread of their own (`imcd-log`, tracing-appender's non-blocking
+//! writer, lossy): the caller only formats into a buffer and queues it. A full queue (a stalled
+//! journald, a stderr pipe nobody reads) drops the line and counts it ([`dropped_lines`], in
+//! the loop timing report), so logging can never stall the control loop.
 
 use super::config::LogFormat;
 use std::io::IsTerminal;
+use std::sync::OnceLock;
 use std::time::Duration;
 use tracing::{Event, Level, Subscriber};
+use tracing_appender::non_blocking::{ErrorCounter, NonBlockingBuilder, WorkerGuard};
 use tracing_subscriber::fmt::format::Writer;
 use tracing_subscriber::fmt::{FmtContext, FormatEvent, FormatFields};
 use tracing_subscriber::layer::SubscriberExt;
@@ -73,8 +80,25 @@ where
     }
 }
 
-/// Installs the global logger. Call once, early in `main`.
-pub fn init(format: LogFormat, verbosity: u8) -> Result<(), LoggingError> {
+/// Lines queued for the writer thread at most; more are dropped and counted.
+const QUEUE_LINES: usize = 4096;
+
+static DROPPED: OnceLock<ErrorCounter> = OnceLock::new();
+
+/// Log lines dropped because the writer thread could not keep up (0 before [`init`]).
+pub fn dropped_lines() -> u64 {
+    DROPPED.get().map_or(0, |c| c.dropped_lines() as u64)
+}
+
+/// Keeps the writer thread alive; dropping it flushes what is queued (waiting at most about
+/// a second for a stalled stderr). Hold it until `main` returns.
+#[must_use = "dropping the guard stops the log writer"]
+pub struct LogGuard {
+    _worker: WorkerGuard,
+}
+
+/// Installs the global logger. Call once, early in `main`, and keep the guard.
+pub fn init(format: LogFormat, verbosity: u8) -> Result<LogGuard, LoggingError> {
     let rust_log = std::env::var("RUST_LOG").ok().filter(|s| !s.is_empty());
     let (filter, bad_rust_log) = match rust_log.as_deref().map(EnvFilter::try_new) {
         Some(Ok(f)) => (f, None),
@@ -86,9 +110,13 @@ pub fn init(format: LogFormat, verbosity: u8) -> Result<(), LoggingError> {
     };
     let journal = std::env::var_os("JOURNAL_STREAM").is_some();
     let decorated = decorate(format, std::io::stderr().is_terminal(), journal);
-    let base = fmt::layer()
-        .with_writer(std::io::stderr)
-        .with_ansi(decorated);
+    let (writer, worker) = NonBlockingBuilder::default()
+        .lossy(true)
+        .buffered_lines_limit(QUEUE_LINES)
+        .thread_name("imcd-log")
+        .finish(std::io::stderr());
+    let _ = DROPPED.set(writer.error_counter());
+    let base = fmt::layer().with_writer(writer).with_ansi(decorated);
     let layer: Box<dyn Layer<Registry> + Send + Sync> = match (format, decorated) {
         (LogFormat::Json, true) => base.json().boxed(),
         (LogFormat::Json, false) => base.json().without_time().boxed(),
@@ -108,7 +136,7 @@ pub fn init(format: LogFormat, verbosity: u8) -> Result<(), LoggingError> {
             default_level(verbosity)
         );
     }
-    Ok(())
+    Ok(LogGuard { _worker: worker })
 }
 
 /// Lets a repeated log line through at most once per period and counts the ones held back,

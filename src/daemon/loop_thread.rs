@@ -1,23 +1,36 @@
-//! The control thread: the only thread that sends. Each tick it drains the receive channel,
+//! The control thread: the only thread that sends. Each tick it takes the received frames,
 //! runs one [`ControlLoop::tick`], sends ACTUATOR_CMD (and IMCD_STATUS) and feeds the
-//! watchdog's health; timer-triggered (absolute deadlines) or frame-triggered.
+//! watchdog's health.
+//!
+//! - Timer trigger: absolute deadlines ([`Ticker`]).
+//! - Frame trigger: a tick per trigger frame (the speed source's), and at the latest at a
+//!   deadline whatever else arrives: the staleness window after a frame-triggered tick, one
+//!   period after a deadline tick (so a lost trigger frame still gets a tick per period, the
+//!   stale-input fault and the envelope's release in periods). Trigger frames queued behind
+//!   a slow tick are overruns, as skipped deadlines are in timer mode.
+//!
+//! Either way the thread also ends on SIGTERM/SIGINT ([`super::shutdown::requested`]), on the
+//! stop flag, when the receive thread has died, or by the deadline-miss policy; then, or after
+//! a panic, [`super::safe_stop`] sends the safe command last.
 
 use std::ops::ControlFlow;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::sync::Arc;
 use std::time::Duration;
 
-use crate::can::bus::{BusState, BusTx};
+use crate::can::{BusTx, Received, SendOutcome};
 use crate::safety::BusHealth;
 
 use super::clock;
 use super::config::{Config, DeadlineMissPolicy, Trigger};
-use super::control_loop::{ControlLoop, LoopHealth, TickOutput};
+use super::control_loop::{ControlLoop, LoopHealth};
 use super::health::{LoopHealth as SharedHealth, OverrunWindow};
-use super::logging::RateLimited;
-use super::rx_task::Event;
-use super::ticker::{self, Ticker};
+use super::logging::{self, RateLimited};
+use super::rx_task::RxShared;
+use super::safe_stop::{self, SafeSend};
+use super::ticker::{self, LoopStats, Ticker};
 
 /// How the control thread runs: the run-time part of the configuration.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -26,7 +39,7 @@ pub struct LoopOptions {
     pub period_ns: u64,
     /// Timer- or frame-triggered.
     pub trigger: Trigger,
-    /// Frame trigger: how long to wait for the trigger frame before ticking anyway, ns.
+    /// Frame trigger: how long after a frame-triggered tick to tick anyway, ns.
     pub stale_wait_ns: u64,
     /// Overrun supervision: the window, in periods.
     pub overrun_window_periods: u32,
@@ -38,6 +51,13 @@ pub struct LoopOptions {
     pub report_every_ns: u64,
     /// SCHED_FIFO priority of the thread, if any.
     pub fifo_priority: Option<u8>,
+    /// Consecutive ticks with every frame dropped on send before SEND_FAILED.
+    pub send_fail_periods: u32,
+    /// On stop: at most this many ticks of the envelope's brake release before the safe
+    /// command (the envelope needs `safety.fault_periods`).
+    pub release_ticks: u32,
+    /// On stop: how long to retry the safe command while the transmit queue is full, ns.
+    pub safe_retry_ns: u64,
 }
 
 impl LoopOptions {
@@ -53,156 +73,311 @@ impl LoopOptions {
             policy: cfg.run_loop.deadline_miss_policy,
             report_every_ns: u64::from(cfg.telemetry.loop_report_period_s) * 1_000_000_000,
             fifo_priority: cfg.run_loop.sched_fifo_priority,
+            // The actuator's view: ACTUATOR_CMD missing as long as an input may be missing.
+            send_fail_periods: cfg.bus.stale_periods.max(1),
+            release_ticks: cfg.safety.fault_periods + 1,
+            safe_retry_ns: safe_stop::SAFE_RETRY_NS,
         }
     }
 }
 
-/// Runs the loop on the calling thread until `stop` or the deadline-miss policy ends it, then
-/// sends the safe command. Returns `Some(overruns)` when the policy ended it.
+/// Why the control thread ended.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(crate) enum EndReason {
+    /// The stop flag was set.
+    Stopped,
+    /// SIGTERM or SIGINT.
+    Signal,
+    /// The deadline-miss policy is "exit": overruns in the window.
+    DeadlineMiss(u32),
+    /// The receive thread ended while the loop ran.
+    ReceiveEnded,
+    /// The loop panicked (the message).
+    Panicked(String),
+}
+
+/// How the control thread ended.
+#[derive(Debug)]
+pub(crate) struct LoopEnd {
+    pub why: EndReason,
+    pub stats: LoopStats,
+    pub safe: SafeSend,
+}
+
+/// Runs the loop on the calling thread until it has to end, then sends the safe command:
+/// after the envelope's brake release if the loop ended normally, at once after a panic.
 pub(crate) fn run<T: BusTx>(
     lp: &mut ControlLoop,
     tx: &T,
-    ev_rx: &Receiver<Event>,
+    frames: &Receiver<Received>,
     opts: &LoopOptions,
     stop: &AtomicBool,
     health: Arc<SharedHealth>,
-    rx_drops: Arc<AtomicU64>,
-) -> (Option<u32>, ticker::LoopStats) {
+    rx: Arc<RxShared>,
+) -> LoopEnd {
     if let Some(p) = opts.fifo_priority {
         super::rt::set_fifo_priority_or_warn(p);
     }
-    let mut state = LoopState {
-        window: OverrunWindow::new(opts.overrun_window_periods, opts.overrun_limit),
-        bus: BusHealth::Ok,
-        health,
-        state_log: RateLimited::new(Duration::from_millis(200)),
-        report_every: opts.report_every_ns,
-        next_report_ns: 0,
-        policy: opts.policy,
-        failed: None,
-        rx_drops,
-        send_drops: 0,
+    // For a loop that panics inside its own encoder: a safe command encoded while it worked.
+    let fallback = lp.safe_frame();
+    let mut stats = Box::<LoopStats>::default();
+    let mut state = LoopState::new(opts, health, rx);
+    let run = catch_unwind(AssertUnwindSafe(|| match opts.trigger {
+        Trigger::Timer => timer_triggered(lp, tx, frames, &mut state, stop, &mut stats),
+        Trigger::Frame => frame_triggered(lp, tx, frames, &mut state, stop, &mut stats),
+    }));
+    let why = match run {
+        Ok(why) => why,
+        Err(p) => EndReason::Panicked(panic_text(p.as_ref())),
     };
-    let mut stats = Box::<ticker::LoopStats>::default();
-    match opts.trigger {
-        Trigger::Timer => {
-            let ticker =
-                Ticker::new(opts.period_ns).unwrap_or_else(|_| unreachable!("validated rate"));
-            ticker.run(&mut ticker::MonotonicClock, stop, &mut stats, |info| {
-                drain(ev_rx, lp, &mut state);
-                let h = state.health_for(info.overruns_total, info.lateness_ns);
-                let out = lp.tick(info.deadline_ns, h);
-                state.after_tick(tx, &out, info.deadline_ns, info.overruns_total, info.stats);
-                if state.failed.is_some() {
-                    ControlFlow::Break(())
-                } else {
-                    ControlFlow::Continue(())
-                }
-            });
-        }
-        Trigger::Frame => frame_triggered(
-            ev_rx,
-            lp,
-            &mut state,
-            tx,
-            stop,
-            Duration::from_nanos(opts.stale_wait_ns),
-        ),
+    if why == EndReason::Signal {
+        tracing::info!("stop requested (SIGTERM/SIGINT)");
     }
-    // The very last frame: the safe command, sent from the only sending thread.
-    let safe = lp.safe_frame();
-    let _ = tx.try_send(&safe);
-    tracing::info!(last_state = %lp.state(), "safe command sent; control loop stopped");
-    (state.failed, *stats)
+    let mut release_ticks = 0;
+    if !matches!(why, EndReason::Panicked(_)) {
+        let ramp = catch_unwind(AssertUnwindSafe(|| {
+            safe_stop::release(lp, opts.period_ns, opts.release_ticks, |lp, now_ns| {
+                state.drain(frames, lp);
+                state.tick(lp, tx, now_ns, stats.overruns, 0, &stats);
+            })
+        }));
+        release_ticks = ramp.unwrap_or(0);
+    }
+    let frame = catch_unwind(AssertUnwindSafe(|| lp.safe_frame())).unwrap_or(fallback);
+    let safe = safe_stop::send_safe(tx, &frame, opts.safe_retry_ns);
+    safe_stop::report(&safe, &why, release_ticks, &lp.state().to_string());
+    LoopEnd {
+        why,
+        stats: *stats,
+        safe,
+    }
 }
 
-/// Frame trigger: step when the speed-source frame arrives; if none comes within the
-/// staleness window, step anyway so the watchdog and the stale-input fault still act.
-fn frame_triggered<T: BusTx>(
-    ev_rx: &Receiver<Event>,
+fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic".to_string())
+}
+
+fn timer_triggered<T: BusTx>(
     lp: &mut ControlLoop,
-    state: &mut LoopState,
     tx: &T,
+    frames: &Receiver<Received>,
+    state: &mut LoopState,
     stop: &AtomicBool,
-    stale_wait: Duration,
-) {
-    let stats = ticker::LoopStats::default();
-    while !stop.load(Ordering::Acquire) && state.failed.is_none() {
-        let trigger = match ev_rx.recv_timeout(stale_wait) {
-            Ok(ev) => state.take(lp, ev),
-            Err(RecvTimeoutError::Timeout) => true,
-            Err(RecvTimeoutError::Disconnected) => break,
-        };
-        if !trigger {
-            continue;
+    stats: &mut LoopStats,
+) -> EndReason {
+    let ticker = Ticker::new(state.period_ns).unwrap_or_else(|_| unreachable!("validated rate"));
+    let mut why = EndReason::Stopped;
+    ticker.run(&mut ticker::MonotonicClock, stop, stats, |info| {
+        if let Some(w) = state.end_requested(stop) {
+            why = w;
+            return ControlFlow::Break(());
         }
-        drain(ev_rx, lp, state);
-        let now = clock::now_ns();
-        let out = lp.tick(now, state.health_for(0, 0));
-        state.after_tick(tx, &out, now, 0, &stats);
+        state.drain(frames, lp);
+        state.tick(
+            lp,
+            tx,
+            info.deadline_ns,
+            info.overruns_total,
+            info.lateness_ns,
+            info.stats,
+        );
+        match state.failed {
+            Some(n) => {
+                why = EndReason::DeadlineMiss(n);
+                ControlFlow::Break(())
+            }
+            None => ControlFlow::Continue(()),
+        }
+    });
+    why
+}
+
+fn frame_triggered<T: BusTx>(
+    lp: &mut ControlLoop,
+    tx: &T,
+    frames: &Receiver<Received>,
+    state: &mut LoopState,
+    stop: &AtomicBool,
+    stats: &mut LoopStats,
+) -> EndReason {
+    let period = state.period_ns;
+    let mut last_tick = clock::now_ns();
+    let mut by_frame = true;
+    loop {
+        if let Some(why) = state.end_requested(stop) {
+            return why;
+        }
+        let deadline = last_tick
+            + if by_frame {
+                state.stale_wait_ns
+            } else {
+                period
+            };
+        // Every frame is taken on the way; only a trigger frame ends the wait early.
+        let mut trigger_t = None;
+        loop {
+            let now = clock::now_ns();
+            if now >= deadline {
+                break;
+            }
+            match frames.recv_timeout(Duration::from_nanos(deadline - now)) {
+                Ok(r) => {
+                    if state.take(lp, &r) {
+                        trigger_t = Some(r.t_ns);
+                        break;
+                    }
+                }
+                Err(RecvTimeoutError::Timeout) => break,
+                // The receive thread is gone; end_requested says so at the next tick.
+                Err(RecvTimeoutError::Disconnected) => {
+                    clock::sleep_until_ns(deadline);
+                    break;
+                }
+            }
+        }
+        // Trigger frames queued behind this one did not get a tick of their own: overruns.
+        let mut missed = 0;
+        while let Ok(r) = frames.try_recv() {
+            if state.take(lp, &r) {
+                missed += 1;
+                trigger_t = Some(r.t_ns);
+            }
+        }
+        let wake = clock::now_ns();
+        let (lateness_ns, skipped) = match trigger_t {
+            Some(t) => (wake.saturating_sub(t), missed),
+            None => {
+                let late = wake.saturating_sub(deadline);
+                (late, missed + late / period)
+            }
+        };
+        stats.overruns += skipped;
+        stats.lateness.record(lateness_ns);
+        state.tick(lp, tx, wake, stats.overruns, lateness_ns, stats);
+        let end = clock::now_ns();
+        stats.compute.record(end.saturating_sub(wake));
+        stats.ticks += 1;
+        last_tick = wake;
+        by_frame = trigger_t.is_some();
+        if let Some(n) = state.failed {
+            return EndReason::DeadlineMiss(n);
+        }
     }
 }
 
 /// The loop thread's bookkeeping around [`ControlLoop`].
 struct LoopState {
+    period_ns: u64,
+    stale_wait_ns: u64,
     window: OverrunWindow,
     bus: BusHealth,
     health: Arc<SharedHealth>,
+    rx: Arc<RxShared>,
     state_log: RateLimited,
     report_every: u64,
     next_report_ns: u64,
     policy: DeadlineMissPolicy,
     failed: Option<u32>,
-    rx_drops: Arc<AtomicU64>,
     send_drops: u64,
+    /// Consecutive ticks whose every frame was dropped.
+    unsent_ticks: u32,
+    send_fail_periods: u32,
 }
 
 impl LoopState {
-    /// Applies one event; true when it is a frame the frame-triggered loop steps on.
-    fn take(&mut self, lp: &mut ControlLoop, ev: Event) -> bool {
-        match ev {
-            Event::Frame(rx) => {
-                let role = lp.on_frame(&rx);
-                lp.inputs().is_trigger(role)
-            }
-            Event::Bus(s) => {
-                let new = match s {
-                    BusState::BusOff => BusHealth::BusOff,
-                    BusState::Down => BusHealth::Down,
-                    _ => BusHealth::Ok,
-                };
-                if new != self.bus {
-                    tracing::warn!(state = ?s, "CAN bus state changed");
-                }
-                self.bus = new;
-                false
-            }
+    fn new(opts: &LoopOptions, health: Arc<SharedHealth>, rx: Arc<RxShared>) -> Self {
+        LoopState {
+            period_ns: opts.period_ns,
+            stale_wait_ns: opts.stale_wait_ns,
+            window: OverrunWindow::new(opts.overrun_window_periods, opts.overrun_limit),
+            bus: BusHealth::Ok,
+            health,
+            rx,
+            state_log: RateLimited::new(Duration::from_millis(200)),
+            report_every: opts.report_every_ns,
+            next_report_ns: 0,
+            policy: opts.policy,
+            failed: None,
+            send_drops: 0,
+            unsent_ticks: 0,
+            send_fail_periods: opts.send_fail_periods.max(1),
         }
     }
 
-    fn health_for(&mut self, overruns_total: u64, lateness_ns: u64) -> LoopHealth {
-        let healthy = self.window.update(overruns_total);
-        LoopHealth {
-            healthy,
+    /// Why the loop must end now, if it must.
+    fn end_requested(&self, stop: &AtomicBool) -> Option<EndReason> {
+        if super::shutdown::requested() {
+            Some(EndReason::Signal)
+        } else if stop.load(Ordering::Acquire) {
+            Some(EndReason::Stopped)
+        } else if !self.rx.alive() {
+            tracing::error!("the receive thread ended; stopping");
+            Some(EndReason::ReceiveEnded)
+        } else {
+            None
+        }
+    }
+
+    /// Takes one frame; true when it is the one the frame-triggered loop steps on.
+    fn take(&mut self, lp: &mut ControlLoop, r: &Received) -> bool {
+        let role = lp.on_frame(r);
+        lp.inputs().is_trigger(role)
+    }
+
+    fn drain(&mut self, frames: &Receiver<Received>, lp: &mut ControlLoop) {
+        while let Ok(r) = frames.try_recv() {
+            lp.on_frame(&r);
+        }
+    }
+
+    fn send_ok(&self) -> bool {
+        self.unsent_ticks < self.send_fail_periods
+    }
+
+    /// One tick at `now_ns`: health, the control tick, the sends, the logs.
+    fn tick<T: BusTx>(
+        &mut self,
+        lp: &mut ControlLoop,
+        tx: &T,
+        now_ns: u64,
+        overruns_total: u64,
+        lateness_ns: u64,
+        stats: &LoopStats,
+    ) {
+        // Read here, not from the channel: a state change is never dropped with frames.
+        self.bus = self.rx.bus();
+        let h = LoopHealth {
+            healthy: self.window.update(overruns_total),
             overruns_total,
             lateness_us: lateness_ns as f64 / 1000.0,
             bus: self.bus,
-            send_ok: true,
-        }
-    }
-
-    fn after_tick<T: BusTx>(
-        &mut self,
-        tx: &T,
-        out: &TickOutput,
-        now_ns: u64,
-        overruns: u64,
-        stats: &ticker::LoopStats,
-    ) {
+            send_ok: self.send_ok(),
+        };
+        let out = lp.tick(now_ns, h);
+        let mut sent_any = false;
         for f in std::iter::once(&out.actuator).chain(out.status.as_ref()) {
-            if !matches!(tx.try_send(f), Ok(crate::can::SendOutcome::Sent)) {
+            if matches!(tx.try_send(f), Ok(SendOutcome::Sent)) {
+                sent_any = true;
+            } else {
                 self.send_drops += 1;
             }
+        }
+        let was_ok = self.send_ok();
+        self.unsent_ticks = if sent_any {
+            0
+        } else {
+            self.unsent_ticks.saturating_add(1)
+        };
+        match (was_ok, self.send_ok()) {
+            (true, false) => tracing::error!(
+                periods = self.unsent_ticks,
+                "every frame dropped on send: SEND_FAILED"
+            ),
+            (false, true) => tracing::info!("frames are sent again"),
+            _ => {}
         }
         if let Some(t) = out.safety.event {
             match self.state_log.allow(now_ns) {
@@ -217,8 +392,7 @@ impl LoopState {
         if let Some(c) = out.safety.refused {
             tracing::info!(cause = %c, "engage request refused");
         }
-        let healthy = self.window.healthy();
-        if healthy {
+        if self.window.healthy() {
             self.health.mark_healthy(clock::now_ns());
         } else if self.policy == DeadlineMissPolicy::Exit {
             self.failed = Some(self.window.overruns_in_window());
@@ -229,22 +403,18 @@ impl LoopState {
             let c = stats.compute.summary();
             tracing::info!(
                 ticks = stats.ticks,
-                overruns,
+                overruns = overruns_total,
                 lateness_p50_us = l.p50_ns / 1000,
                 lateness_p99_us = l.p99_ns / 1000,
                 lateness_max_us = l.max_ns / 1000,
                 compute_p99_us = c.p99_ns / 1000,
-                rx_channel_drops = self.rx_drops.load(Ordering::Relaxed),
+                rx_channel_drops = self.rx.drops.load(Ordering::Relaxed),
+                rx_errors = self.rx.errors.load(Ordering::Relaxed),
                 send_drops = self.send_drops,
+                log_lines_dropped = logging::dropped_lines(),
                 state = %out.safety.state,
                 "loop timing"
             );
         }
-    }
-}
-
-fn drain(ev_rx: &Receiver<Event>, lp: &mut ControlLoop, state: &mut LoopState) {
-    while let Ok(ev) = ev_rx.try_recv() {
-        state.take(lp, ev);
     }
 }

@@ -17,6 +17,7 @@ pub mod notify;
 pub mod rt;
 pub mod run;
 mod rx_task;
+mod safe_stop;
 pub mod setup;
 pub mod shutdown;
 pub mod signals;

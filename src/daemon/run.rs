@@ -10,21 +10,23 @@
 //!   and on stop sends the safe command as the very last frame.
 //! - `imcd-watchdog` pings systemd while the loop is healthy.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::sync_channel;
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 use crate::can::bus::{FrameId, RxFilter};
 use crate::can::socketcan::{SocketCanBus, SocketCanConfig};
-use crate::can::{Bus, Dbc};
+use crate::can::{Bus, Dbc, Received};
 
 use super::clock;
 use super::config::Config;
 use super::control_loop::ControlLoop;
 use super::health::LoopHealth as SharedHealth;
-use super::loop_thread::{self, LoopOptions};
+use super::loop_thread::{self, EndReason, LoopEnd, LoopOptions};
 use super::notify::{Notifier, Watchdog};
-use super::rx_task::{self, Event};
+use super::rx_task::{self, RxShared};
+use super::safe_stop::SafeSend;
 use super::setup::Prepared;
 
 /// Why the daemon could not start or had to stop.
@@ -53,8 +55,17 @@ pub enum RunError {
     #[error("cannot start the {0} thread: {1}")]
     Thread(&'static str, std::io::Error),
     /// The loop missed its deadlines and the policy is to exit.
-    #[error("the control loop missed its deadlines ({0} overruns in the window); safe command sent, exiting (loop.deadline_miss_policy = exit)")]
+    #[error("the control loop missed its deadlines ({0} overruns in the window); exiting (loop.deadline_miss_policy = exit)")]
     DeadlineMiss(u32),
+    /// The control thread panicked (the safe command was still sent if it could be).
+    #[error("the control loop panicked: {0}")]
+    LoopPanicked(String),
+    /// The receive thread ended while the loop ran.
+    #[error("the CAN receive thread ended unexpectedly")]
+    ReceiveEnded,
+    /// The run ended, but the safe command could not be sent.
+    #[error("the safe command could not be sent at shutdown: {0}")]
+    SafeCommandNotSent(String),
 }
 
 impl RunError {
@@ -153,10 +164,15 @@ pub struct RunReport {
     pub stats: super::ticker::LoopStats,
 }
 
+/// How long to wait for the receive thread once the loop ended: a thread stuck in a driver
+/// must not keep the process (and its exit status) from systemd.
+const RX_JOIN_WAIT: Duration = Duration::from_secs(1);
+
 /// Runs the receive and control threads over `bus` until `stop` is set or SIGTERM/SIGINT
-/// arrives (or the deadline-miss policy ends the run); the last frame sent is the safe
-/// command. `stamp` maps the transport's receive timestamps to CLOCK_MONOTONIC ns; `health`
-/// is what the watchdog reads.
+/// arrives (or the deadline-miss policy, a dead receive thread or a panic ends the run); the
+/// last frame sent is the safe command. `stamp` maps the transport's receive timestamps to
+/// CLOCK_MONOTONIC ns; `health` is what the watchdog reads. Every end but a requested stop
+/// with the safe command sent is an error.
 pub fn run_on<B: Bus>(
     bus: B,
     mut lp: ControlLoop,
@@ -166,22 +182,49 @@ pub fn run_on<B: Bus>(
     health: Arc<SharedHealth>,
 ) -> Result<RunReport, RunError> {
     let (tx, rx) = bus.split();
-    let rx_drops = Arc::new(AtomicU64::new(0));
-    let (ev_tx, ev_rx) = sync_channel::<Event>(CHANNEL);
-    let rx_thread = rx_task::spawn(rx, ev_tx, stop.clone(), rx_drops.clone(), stamp)
+    let shared = Arc::new(RxShared::new());
+    let (frame_tx, frame_rx) = sync_channel::<Received>(CHANNEL);
+    let rx_thread = rx_task::spawn(rx, frame_tx, stop.clone(), shared.clone(), stamp)
         .map_err(|e| RunError::Thread("receive", e))?;
     let loop_stop = stop.clone();
     let opts = *opts;
     let handle = std::thread::Builder::new()
         .name("imcd-loop".into())
-        .spawn(move || loop_thread::run(&mut lp, &tx, &ev_rx, &opts, &loop_stop, health, rx_drops))
-        .map_err(|e| RunError::Thread("control loop", e))?;
-    let (failed, stats) = handle.join().unwrap_or_default();
+        .spawn(move || {
+            loop_thread::run(&mut lp, &tx, &frame_rx, &opts, &loop_stop, health, shared)
+        });
+    let handle = match handle {
+        Ok(h) => h,
+        Err(e) => {
+            stop.store(true, Ordering::Release);
+            return Err(RunError::Thread("control loop", e));
+        }
+    };
+    // The loop thread catches its own panics; this is for one in its very last steps.
+    let end = handle.join().unwrap_or_else(|_| LoopEnd {
+        why: EndReason::Panicked("while stopping".into()),
+        stats: Default::default(),
+        safe: SafeSend::NotSent {
+            attempts: 0,
+            reason: "the control loop panicked while stopping".into(),
+        },
+    });
     stop.store(true, Ordering::Release);
-    let _ = rx_thread.join();
-    match failed {
-        Some(n) => Err(RunError::DeadlineMiss(n)),
-        None => Ok(RunReport { stats }),
+    let t = Instant::now();
+    while !rx_thread.is_finished() && t.elapsed() < RX_JOIN_WAIT {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    if rx_thread.is_finished() {
+        let _ = rx_thread.join();
+    } else {
+        tracing::warn!("the receive thread did not stop within {RX_JOIN_WAIT:?}; leaving it");
+    }
+    match (end.why, end.safe) {
+        (EndReason::Panicked(m), _) => Err(RunError::LoopPanicked(m)),
+        (_, SafeSend::NotSent { reason, .. }) => Err(RunError::SafeCommandNotSent(reason)),
+        (EndReason::DeadlineMiss(n), _) => Err(RunError::DeadlineMiss(n)),
+        (EndReason::ReceiveEnded, _) => Err(RunError::ReceiveEnded),
+        (EndReason::Stopped | EndReason::Signal, _) => Ok(RunReport { stats: end.stats }),
     }
 }
 

@@ -322,7 +322,9 @@ fn frame_triggered_daemon_answers_each_vehicle_dynamics_frame() {
             "imcd (frame trigger) answered nothing within 60 s"
         );
         // Now: 200 sensor pairs, 10 ms apart; every VEHICLE_DYNAMICS frame is answered by one
-        // ACTUATOR_CMD (plus, when a frame is late, the staleness watchdog's own ticks).
+        // ACTUATOR_CMD (plus, when a frame is late, the deadline's own ticks: the staleness
+        // window after a frame tick, then one per period until the next frame; in the 200 ms
+        // after the last frame that is at most 1 + (200 - 50) / 10 = 16).
         commands = 0;
         for _ in 0..200 {
             for f in peer.sensors(20.0, false) {
@@ -343,7 +345,7 @@ fn frame_triggered_daemon_answers_each_vehicle_dynamics_frame() {
             }
         }
         assert!(
-            commands >= sent - 2 && commands <= sent + 10,
+            commands >= sent - 2 && commands <= sent + 10 + 16,
             "{commands} commands for {sent} VEHICLE_DYNAMICS frames"
         );
     });
