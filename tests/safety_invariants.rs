@@ -32,6 +32,7 @@ fn healthy(cfg: &EnvelopeConfig, i: &Inputs) -> bool {
         && i.loop_healthy
         && !i.foreign_sender
         && i.config_ok
+        && i.send_ok
         && i.measured_speed_mps.is_finite()
         && i.measured_speed_mps >= cfg.speed_min_mps
         && i.measured_speed_mps <= cfg.speed_max_mps
@@ -419,6 +420,7 @@ fn combo(bits: u32, bus: BusHealth, num: Numeric, req: (f64, f64), slip: f64) ->
         loop_healthy: !b(7),
         foreign_sender: b(8),
         config_ok: !b(9),
+        send_ok: true,
         slip_ratio: slip,
         measured_speed_mps: 15.0,
         requested: Request {
@@ -651,6 +653,7 @@ fn inputs_strategy() -> impl Strategy<Value = Inputs> {
                     loop_healthy: !overrun,
                     foreign_sender: foreign,
                     config_ok: !bad_cfg,
+                    send_ok: true,
                     slip_ratio: slip,
                     measured_speed_mps: speed,
                     requested: Request {

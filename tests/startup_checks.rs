@@ -149,14 +149,15 @@ fn a_dbc_that_cannot_carry_every_supervisor_state_or_fault_bit_is_refused() {
         &["bus.messages.status", "IMCD_STATUS", "STATE", "3"],
     );
     let bits = edited(&[(
+        "SG_ FAULT_BITS : 16|16@1+ (1,0) [0|4095]",
         "SG_ FAULT_BITS : 16|16@1+ (1,0) [0|2047]",
-        "SG_ FAULT_BITS : 16|16@1+ (1,0) [0|1023]",
     )]);
+    // 2047 held every bit before SEND_FAILED (bit 11): a DBC from then must be refused.
     refused(
-        "FAULT_BITS [0|1023]",
+        "FAULT_BITS [0|2047]",
         &bits,
         &[],
-        &["IMCD_STATUS", "FAULT_BITS", "2047"],
+        &["IMCD_STATUS", "FAULT_BITS", "4095"],
     );
     let active = edited(&[(
         "SG_ ACTIVE : 12|1@1+ (1,0) [0|1]",
@@ -181,12 +182,36 @@ fn a_range_the_raw_field_cannot_hold_is_refused_by_the_loader() {
     for check in [true, false] {
         let out = imcd(dir.path(), &wide, &[], check);
         let stderr = String::from_utf8_lossy(&out.stderr);
-        // The loader's refusal is a DBC error: the status is imcd's for the DBC (not 0).
-        assert_ne!(out.status.code(), Some(0), "stderr: {stderr}");
+        // A DBC that was read and refused is a configuration error (78), not an unavailable
+        // file (69): systemd's RestartPreventExitStatus=78 must stop a restart loop on it.
+        assert_eq!(out.status.code(), Some(78), "stderr: {stderr}");
         assert_eq!(stderr.lines().count(), 1, "{stderr:?}");
         for e in ["IMCD_STATUS", "SPEED_ERROR", "[-100, 100]", "10-bit"] {
             assert!(stderr.contains(e), "{e:?} not in {stderr:?}");
         }
+    }
+}
+
+#[test]
+fn a_dbc_that_cannot_be_read_is_unavailable_69() {
+    let dir = tempfile::tempdir().unwrap();
+    for check in [true, false] {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_imcd"));
+        if check {
+            cmd.arg("--check-config");
+        }
+        let out = cmd
+            .arg("--config")
+            .arg(format!("{ROOT}/systemd/imcd.toml"))
+            .env("IMCD_BUS__DBC_PATH", dir.path().join("missing.dbc"))
+            .env("IMCD_BUS__INTERFACE", "imcdtest0")
+            .env("IMCD_LOOP__MLOCKALL", "false")
+            .output()
+            .expect("run imcd");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(69), "check={check}: {stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{stderr:?}");
+        assert!(stderr.contains("missing.dbc"), "{stderr:?}");
     }
 }
 

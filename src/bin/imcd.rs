@@ -80,7 +80,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         print!("{}", check::check_config_report(&cfg, &prepared));
         return Ok(());
     }
-    logging::init(cfg.telemetry.log_format, cli.verbose).context("cannot start logging")?;
+    let _log =
+        logging::init(cfg.telemetry.log_format, cli.verbose).context("cannot start logging")?;
     if !prepared.report.validation.stable {
         tracing::error!(
             "RUNNING AN UNSTABLE DESIGN (control.allow_unstable): {}",
@@ -98,7 +99,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         tracing::info!("stop requested during start-up; nothing was sent");
         return Ok(());
     }
-    run::run(&cfg, &prepared)?;
+    let result = run::run(&cfg, &prepared);
+    let dropped = logging::dropped_lines();
+    if dropped > 0 {
+        tracing::warn!("{dropped} log lines were dropped (the log writer could not keep up)");
+    }
+    result?;
     Ok(())
 }
 
@@ -111,7 +117,7 @@ fn exit_status(e: &anyhow::Error) -> u8 {
     }
     match e.downcast_ref::<run::RunError>() {
         Some(r) if r.is_unavailable() => exit::UNAVAILABLE,
-        Some(run::RunError::Setup { .. }) => exit::CONFIG,
+        Some(run::RunError::Setup { .. } | run::RunError::Dbc { .. }) => exit::CONFIG,
         _ => exit::FAILURE,
     }
 }

@@ -49,6 +49,9 @@ pub struct LoopHealth {
     pub lateness_us: f64,
     /// The bus interface state.
     pub bus: BusHealth,
+    /// The loop's frames reach the bus (false after every frame was dropped for the
+    /// run-time's tolerance: SEND_FAILED).
+    pub send_ok: bool,
 }
 
 impl LoopHealth {
@@ -58,6 +61,7 @@ impl LoopHealth {
         overruns_total: 0,
         lateness_us: 0.0,
         bus: BusHealth::Ok,
+        send_ok: true,
     };
 }
 
@@ -201,6 +205,8 @@ pub struct ControlLoop {
     status_log: RateLimited,
     /// The time of the latest tick, ns, for rate-limiting logs outside a tick.
     last_now_ns: u64,
+    /// The daemon is stopping: every tick is a cancel, no engage is taken.
+    stopping: bool,
 }
 
 impl ControlLoop {
@@ -268,6 +274,7 @@ impl ControlLoop {
             y0: 0.0,
             u0: 0.0,
             computed: false,
+            stopping: false,
         })
     }
 
@@ -295,6 +302,22 @@ impl ControlLoop {
     /// The supervisor's state.
     pub fn state(&self) -> State {
         self.envelope.state()
+    }
+
+    /// From now on every tick is a cancel and no engage request is taken: on shutdown the
+    /// envelope leaves Active and releases the brake along its ramp, as on a driver's cancel.
+    pub fn begin_stop(&mut self) {
+        self.stopping = true;
+    }
+
+    /// The command the last tick sent (the safe command before the first tick).
+    pub fn last_command(&self) -> Command {
+        self.envelope.last_command()
+    }
+
+    /// The safe command (throttle 0, the hold brake, not active).
+    pub fn safe_command(&self) -> Command {
+        self.envelope.safe_command()
     }
 
     /// The ACTUATOR_CMD frame carrying the safe command (for shutdown).
@@ -356,14 +379,15 @@ impl ControlLoop {
             }
         }
         let inputs = Inputs {
-            engage_request: snap.engage_request,
-            cancel_request: snap.cancel_request,
+            engage_request: snap.engage_request.filter(|_| !self.stopping),
+            cancel_request: snap.cancel_request || self.stopping,
             brake_pedal: snap.brake_pedal,
             validity: snap.validity,
             bus: health.bus,
             loop_healthy: health.healthy,
             foreign_sender: snap.foreign_sender,
             config_ok: self.encode_ok,
+            send_ok: health.send_ok,
             slip_ratio: snap.slip_ratio,
             measured_speed_mps: snap.speed_mps,
             requested: self.map.request(requested_effort),
