@@ -3,7 +3,7 @@
 
 use std::fs::File;
 use std::io::BufWriter;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::mpsc;
 
@@ -12,6 +12,7 @@ use clap::Parser;
 use imcd::can::bus::FrameId;
 use imcd::can::socketcan::{SocketCanBus, SocketCanConfig};
 use imcd::can::{Bus, Dbc, RxFilter};
+use imcd::daemon::files;
 use imcd::plant::csv_log::CsvLog;
 use imcd::plant::realtime::{install_stop_signals, MonotonicClock};
 use imcd::plant::runner::{forward_rx, run, ChannelInbox, DeadlineClock};
@@ -29,9 +30,11 @@ struct Args {
     /// CAN interface.
     #[arg(long, default_value = "vcan0")]
     interface: String,
-    /// The bus contract (DBC).
-    #[arg(long, default_value = "dbc/imcd.dbc")]
-    dbc: PathBuf,
+    /// The bus contract (DBC) (default: PREFIX/share/imcd/imcd.dbc when installed as
+    /// PREFIX/bin/imcd-plant, else the source tree's dbc/imcd.dbc, else
+    /// /usr/share/imcd/imcd.dbc).
+    #[arg(long)]
+    dbc: Option<PathBuf>,
     /// Write one CSV row per sensor output time (plant state, effort, disturbances).
     #[arg(long)]
     log_csv: Option<PathBuf>,
@@ -58,9 +61,21 @@ fn main() -> ExitCode {
     }
 }
 
+/// The flag's DBC, or the default one (`imcd::daemon::files`); errors name the file once.
+fn load_dbc(flag: Option<&Path>) -> anyhow::Result<Dbc> {
+    match flag {
+        Some(p) => Ok(Dbc::from_file(p)?),
+        None => {
+            let d = files::defaults();
+            Dbc::from_file(&d.dbc)
+                .map_err(|e| anyhow!("{e} (the default DBC, {}; choose one with --dbc)", d.origin))
+        }
+    }
+}
+
 fn wire(args: Args) -> anyhow::Result<()> {
     let scenario = Scenario::from_file(&args.scenario)?;
-    let dbc = Dbc::from_file(&args.dbc).map_err(|e| anyhow!("{}: {e}", args.dbc.display()))?;
+    let dbc = load_dbc(args.dbc.as_deref())?;
     let mut node = PlantNode::new(&scenario, &dbc)?;
     if args.check {
         println!(

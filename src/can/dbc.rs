@@ -81,6 +81,15 @@ pub enum DbcError {
         /// The identifier or name.
         what: String,
     },
+    /// A file's content is not a usable DBC ([`Dbc::from_file`]: every error names the file
+    /// once, so callers add no path of their own).
+    #[error("{path}: {error}")]
+    File {
+        /// The path given.
+        path: String,
+        /// What is wrong with the content.
+        error: Box<DbcError>,
+    },
 }
 
 fn position(line: Option<usize>, column: Option<usize>) -> String {
@@ -93,23 +102,29 @@ fn position(line: Option<usize>, column: Option<usize>) -> String {
 
 impl Dbc {
     /// Reads and compiles a DBC file. UTF-8 is expected; a file that is not UTF-8 is read as
-    /// Windows-1252, the encoding DBC editors commonly write.
+    /// Windows-1252, the encoding DBC editors commonly write. Every error starts with the path.
     pub fn from_file(path: impl AsRef<Path>) -> Result<Dbc, DbcError> {
         let path = path.as_ref();
         let bytes = std::fs::read(path).map_err(|e| DbcError::Io {
             path: path.display().to_string(),
             reason: e.to_string(),
         })?;
-        match std::str::from_utf8(&bytes) {
+        let parsed = match std::str::from_utf8(&bytes) {
             Ok(text) => Self::parse(text),
             Err(_) => match can_dbc::decode_cp1252(&bytes) {
                 Some(text) => Self::parse(&text),
-                None => Err(DbcError::Io {
-                    path: path.display().to_string(),
-                    reason: "neither UTF-8 nor Windows-1252 text".into(),
-                }),
+                None => {
+                    return Err(DbcError::Io {
+                        path: path.display().to_string(),
+                        reason: "neither UTF-8 nor Windows-1252 text".into(),
+                    })
+                }
             },
-        }
+        };
+        parsed.map_err(|e| DbcError::File {
+            path: path.display().to_string(),
+            error: Box::new(e),
+        })
     }
 
     /// Parses and compiles DBC text.
@@ -700,5 +715,16 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.starts_with("/nonexistent/x.dbc: "), "{e}");
+    }
+
+    #[test]
+    fn a_bad_file_is_named_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("bad.dbc");
+        std::fs::write(&p, "not a DBC\n").unwrap();
+        let e = Dbc::from_file(&p).unwrap_err().to_string();
+        let name = p.display().to_string();
+        assert!(e.starts_with(&format!("{name}: ")), "{e}");
+        assert_eq!(e.matches(&name).count(), 1, "{e}");
     }
 }

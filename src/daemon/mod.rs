@@ -9,6 +9,7 @@ pub mod clock;
 pub mod config;
 pub mod control_loop;
 pub mod exit;
+pub mod files;
 pub mod health;
 pub mod histogram;
 pub mod logging;

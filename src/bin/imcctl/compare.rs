@@ -3,7 +3,6 @@
 
 use std::path::PathBuf;
 
-use imcd::can::Dbc;
 use imcd::offline::compare::compare_commands;
 use imcd::offline::log_trace::{load_log, LogNames};
 
@@ -14,9 +13,8 @@ pub struct Args {
     a: PathBuf,
     /// The run to compare with it.
     b: PathBuf,
-    /// The DBC.
-    #[arg(long, default_value = "dbc/imcd.dbc")]
-    dbc: PathBuf,
+    #[arg(long, help = crate::files::DBC_HELP)]
+    dbc: Option<PathBuf>,
     /// Largest accepted command difference, plant units (0.001 = 0.01 % throttle/brake).
     #[arg(long, default_value_t = 0.05)]
     tolerance: f64,
@@ -30,7 +28,7 @@ pub struct Args {
 
 /// Runs `imcctl compare`; exits 2 when some command differs by more than the tolerance.
 pub fn run(args: Args) -> anyhow::Result<i32> {
-    let dbc = Dbc::from_file(&args.dbc)?;
+    let (dbc, _) = crate::files::load_dbc(args.dbc.as_deref())?;
     let names = LogNames::default();
     let (a, _) = load_log(&args.a, &dbc, &names, args.pct_per_unit)?;
     let (b, _) = load_log(&args.b, &dbc, &names, args.pct_per_unit)?;

@@ -5,7 +5,7 @@ use std::io::{self, BufReader, BufWriter, Write};
 use std::path::PathBuf;
 
 use anyhow::Context;
-use imcd::can::{decode_log_csv, CsvError, Dbc};
+use imcd::can::{decode_log_csv, CsvError};
 
 /// Arguments of `imcctl decode`.
 #[derive(clap::Args)]
@@ -17,15 +17,13 @@ identifiers the DBC does not know are counted on stderr."
 pub struct Args {
     /// The candump -l log file to decode ("-" reads standard input).
     pub log: PathBuf,
-    /// The DBC to decode with. Relative paths are taken from the current directory, so the
-    /// default finds the project's bus contract when run from the repository root.
-    #[arg(long, default_value = "dbc/imcd.dbc")]
-    pub dbc: PathBuf,
+    #[arg(long, help = crate::files::DBC_HELP)]
+    pub dbc: Option<PathBuf>,
 }
 
 /// Runs `imcctl decode`: CSV on stdout, summary on stderr.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let dbc = Dbc::from_file(&args.dbc).with_context(|| format!("DBC {}", args.dbc.display()))?;
+    let (dbc, _) = crate::files::load_dbc(args.dbc.as_deref())?;
     let stdout = io::stdout();
     let mut out = BufWriter::new(stdout.lock());
     let summary = if args.log.as_os_str() == "-" {

@@ -8,6 +8,7 @@ mod compare;
 mod decode;
 mod design;
 mod fig42;
+mod files;
 mod plot;
 mod replay;
 mod sim;

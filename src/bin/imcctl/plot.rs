@@ -12,9 +12,8 @@ pub struct Args {
     /// Trace CSV files (t,r,y,u,d) or candump -l logs of closed-loop runs, on the same axes.
     #[arg(required = true)]
     inputs: Vec<PathBuf>,
-    /// The DBC for candump logs.
-    #[arg(long, default_value = "dbc/imcd.dbc")]
-    dbc: PathBuf,
+    #[arg(long, help = crate::files::DBC_HELP)]
+    dbc: Option<PathBuf>,
     /// Throttle/brake percent per unit of effort, to draw a log's command as effort.
     #[arg(long, default_value_t = 10.0)]
     pct_per_unit: f64,
@@ -50,7 +49,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         let mut t = if is_candump(p)? {
             let d = match dbc {
                 Some(ref d) => d,
-                None => dbc.insert(imcd::can::Dbc::from_file(&args.dbc)?),
+                None => dbc.insert(crate::files::load_dbc(args.dbc.as_deref())?.0),
             };
             load_log(p, d, &LogNames::default(), args.pct_per_unit)?.0
         } else {

@@ -4,7 +4,7 @@ use std::io::{BufReader, BufWriter};
 use std::path::PathBuf;
 
 use anyhow::Context;
-use imcd::can::{Dbc, LogWriter};
+use imcd::can::LogWriter;
 use imcd::daemon::config::{self, Overrides};
 use imcd::daemon::control_loop::ControlLoop;
 use imcd::daemon::setup;
@@ -15,12 +15,15 @@ use imcd::offline::replay::{replay, TickSource};
 pub struct Args {
     /// The candump -l log to replay.
     log: PathBuf,
-    /// The daemon configuration the log was recorded with.
-    #[arg(long, default_value = "systemd/imcd.toml")]
-    config: PathBuf,
-    /// The DBC (overrides bus.dbc_path).
-    #[arg(long, default_value = "dbc/imcd.dbc")]
-    dbc: PathBuf,
+    /// The daemon configuration the log was recorded with (default: /etc/imcd/imcd.toml when
+    /// installed in /usr/bin, PREFIX/etc/imcd/imcd.toml when installed as PREFIX/bin/imcctl,
+    /// else the source tree's systemd/imcd.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// The DBC; replaces bus.dbc_path (default: PREFIX/share/imcd/imcd.dbc when installed as
+    /// PREFIX/bin/imcctl, else the source tree's dbc/imcd.dbc, else /usr/share/imcd/imcd.dbc).
+    #[arg(long)]
+    dbc: Option<PathBuf>,
     /// Write the replayed commands here as a candump log.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -47,11 +50,16 @@ fn parse_ticks(s: &str) -> Result<TickSource, String> {
 
 /// Runs `imcctl replay`; exits 2 when the replayed commands differ from the recorded ones.
 pub fn run(args: Args) -> anyhow::Result<i32> {
-    let cfg = config::load(&args.config, &Overrides::default())?;
+    let (config_path, default_note) = crate::files::config_path(args.config.as_deref());
+    let cfg =
+        config::load(&config_path, &Overrides::default()).map_err(|e| match &default_note {
+            Some(note) => anyhow::anyhow!("{e} ({note})"),
+            None => e.into(),
+        })?;
     let prepared = setup::prepare(&cfg)?;
-    let dbc = Dbc::from_file(&args.dbc)?;
+    let (dbc, dbc_path) = crate::files::load_dbc(args.dbc.as_deref())?;
     let lp = ControlLoop::new(&dbc, &prepared.design, &prepared.setup)
-        .with_context(|| format!("DBC {}", args.dbc.display()))?;
+        .with_context(|| format!("DBC {}", dbc_path.display()))?;
     let log = std::fs::File::open(&args.log)
         .with_context(|| format!("cannot open {}", args.log.display()))?;
     let sink: Box<dyn std::io::Write> = match &args.out {

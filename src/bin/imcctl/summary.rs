@@ -2,7 +2,6 @@
 
 use std::path::PathBuf;
 
-use imcd::can::Dbc;
 use imcd::offline::log_trace::{load_log, LogNames};
 use imcd::offline::summary::{summarise, Marks};
 use imcd::plant::scenario::Scenario;
@@ -19,9 +18,8 @@ pub struct Args {
     /// Labels, one per log (default: the file names).
     #[arg(long = "label")]
     labels: Vec<String>,
-    /// The DBC.
-    #[arg(long, default_value = "dbc/imcd.dbc")]
-    dbc: PathBuf,
+    #[arg(long, help = crate::files::DBC_HELP)]
+    dbc: Option<PathBuf>,
     /// Print JSON.
     #[arg(long)]
     json: bool,
@@ -39,7 +37,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             args.scenario.display()
         )
     })?;
-    let dbc = Dbc::from_file(&args.dbc)?;
+    let (dbc, _) = crate::files::load_dbc(args.dbc.as_deref())?;
     let ts = 1.0 / sc.timing.output_rate_hz;
     let mut out = Vec::new();
     let mut code = 0;
