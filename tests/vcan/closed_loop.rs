@@ -36,9 +36,16 @@ impl Drop for Kill {
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
-/// A release binary: the emulated CPU runs debug builds too slowly for 100 Hz real time.
+/// A release binary: the emulated CPU runs debug builds too slowly for 100 Hz real time. It is
+/// in the `release` folder of the target directory this test was built in (which is wherever
+/// CARGO_TARGET_DIR or build.target-dir put it, not necessarily ./target).
 fn release(name: &str) -> std::path::PathBuf {
-    let p = std::path::PathBuf::from(format!("{ROOT}/target/release/{name}"));
+    // CARGO_BIN_EXE_imcd is TARGET_DIR/PROFILE/imcd for the profile of this build.
+    let target_dir = std::path::Path::new(env!("CARGO_BIN_EXE_imcd"))
+        .parent()
+        .and_then(|profile| profile.parent())
+        .expect("the built imcd is in TARGET_DIR/PROFILE");
+    let p = target_dir.join("release").join(name);
     assert!(
         p.is_file(),
         "{} missing: build it first (cargo build --release --bins; scripts/test does)",

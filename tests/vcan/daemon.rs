@@ -96,7 +96,7 @@ fn spawn_imcd(extra: &[(&str, &str)]) -> Daemon {
             // a stall could fault the healthy phases of the script, so staleness is judged
             // after 30.
             .env("IMCD_BUS__STALE_PERIODS", "30")
-            // TCG timer jitter (see ../shared/vcan-vm.md: p99 up to 5 ms on a busy host) must not
+            // TCG timer jitter (docs/vcan-vm.md: p99 up to 5 ms on a busy host) must not
             // trip the loop-health fault in the middle of the script.
             .env("IMCD_LOOP__OVERRUN_LIMIT", "50")
             .env("IMCD_TELEMETRY__LOG_FORMAT", "plain")
