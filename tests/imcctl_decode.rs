@@ -196,3 +196,128 @@ fn any_dbc_works_the_fixture_with_motorola_and_multiplexing() {
         ]
     );
 }
+
+/// The sample log with a last line cut short, as when power is lost while candump writes.
+fn truncated_sample(dir: &std::path::Path, tail: &[u8]) -> std::path::PathBuf {
+    let mut bytes = std::fs::read(format!("{ROOT}/tests/fixtures/logs/imcd_sample.log")).unwrap();
+    assert!(bytes.ends_with(b"\n"));
+    bytes.extend_from_slice(tail);
+    let p = dir.join("cut.log");
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+fn decode(args: &[&std::ffi::OsStr]) -> (Option<i32>, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_imcctl"))
+        .current_dir(ROOT)
+        .arg("decode")
+        .args(args)
+        .output()
+        .expect("imcctl runs");
+    (
+        out.status.code(),
+        String::from_utf8(out.stdout).expect("utf8"),
+        String::from_utf8(out.stderr).expect("utf8"),
+    )
+}
+
+#[test]
+fn a_log_cut_mid_line_decodes_everything_before_it_with_a_warning() {
+    let (_, whole, _) = decode(&["tests/fixtures/logs/imcd_sample.log".as_ref()]);
+    let lines = std::fs::read_to_string(format!("{ROOT}/tests/fixtures/logs/imcd_sample.log"))
+        .unwrap()
+        .lines()
+        .count();
+    let dir = tempfile::tempdir().unwrap();
+    // Cut in the timestamp, in the data, and a tail of NULs (a filesystem's unwritten block).
+    // (A cut between two bytes of data leaves a valid, shorter frame: the DBC's length check
+    // flags it as `dlc`, like any frame of the wrong length.)
+    for tail in [
+        &b"(1700000000.05"[..],
+        b"(1700000000.050000) vcan0 200#4F8",
+        b"\0\0\0\0\0\0\0\0",
+    ] {
+        let log = truncated_sample(dir.path(), tail);
+        let (code, out, err) = decode(&[log.as_os_str()]);
+        assert_eq!(code, Some(0), "{err}");
+        assert_eq!(out, whole, "every row before the cut line, unchanged");
+        let warnings: Vec<&str> = err.lines().filter(|l| l.contains("warning")).collect();
+        assert_eq!(warnings.len(), 1, "{err}");
+        assert!(
+            warnings[0].contains(&format!("cut.log: line {}", lines + 1))
+                && warnings[0].contains("cut short"),
+            "{err}"
+        );
+        assert_eq!(
+            err.lines().count(),
+            3,
+            "warning, summary, unknown ids: {err}"
+        );
+
+        // --strict refuses it: a one-line error naming the line, after the rows before it.
+        let (code, out, err) = decode(&[log.as_os_str(), "--strict".as_ref()]);
+        assert_eq!(code, Some(1), "{err}");
+        assert_eq!(out, whole);
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(
+            err.contains(&format!("cut.log: line {}", lines + 1)),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn plot_uses_a_log_cut_mid_line_and_strict_refuses_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = std::fs::read(format!("{ROOT}/tests/fixtures/logs/thesis-2dof.log")).unwrap();
+    let n_lines = whole.iter().filter(|&&b| b == b'\n').count();
+    let mut cut = whole.clone();
+    cut.extend_from_slice(b"(1765800095.123456) vcan0 2");
+    let log = dir.path().join("cut.log");
+    std::fs::write(&log, &cut).unwrap();
+    let png = dir.path().join("cut.png");
+    let plot = |strict: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_imcctl"));
+        c.current_dir(ROOT)
+            .arg("plot")
+            .arg(&log)
+            .arg("-o")
+            .arg(&png)
+            .args(["--width", "300", "--height", "200"]);
+        if strict {
+            c.arg("--strict");
+        }
+        c.output().expect("imcctl runs")
+    };
+    let o = plot(false);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(png.is_file());
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("warning") && err.contains(&format!("line {}", n_lines + 1)),
+        "{err}"
+    );
+
+    std::fs::remove_file(&png).unwrap();
+    let o = plot(true);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains(&format!("line {}", n_lines + 1)), "{err}");
+    assert!(!png.exists(), "no plot from a refused log");
+}
+
+#[test]
+fn a_malformed_line_before_the_last_stays_an_error_even_when_the_last_is_cut() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = std::fs::read(format!("{ROOT}/tests/fixtures/logs/malformed.log")).unwrap();
+    bytes.extend_from_slice(b"(1700000000.0030");
+    let log = dir.path().join("bad.log");
+    std::fs::write(&log, bytes).unwrap();
+    let (code, out, err) = decode(&[log.as_os_str()]);
+    assert_eq!(code, Some(1), "{err}");
+    assert_eq!(out.lines().count(), 3, "{out}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("bad.log: line 3: bad frame `100#0`"), "{err}");
+}

@@ -87,3 +87,47 @@ fn replaying_the_demo_log_reproduces_its_commands_deterministically() {
         recorded
     );
 }
+
+/// The fixture with a last line cut short (power lost while logging): replayed up to it, with a
+/// one-line warning, and every command before it still matches; `--strict` refuses it.
+#[test]
+fn a_log_cut_mid_line_replays_up_to_the_cut() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = std::fs::read(FIXTURE).unwrap();
+    let lines = bytes.iter().filter(|&&b| b == b'\n').count();
+    bytes.extend_from_slice(b"(1765800100.000000) vca");
+    let log = dir.path().join("cut.log");
+    std::fs::write(&log, bytes).unwrap();
+    let run = |strict: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_imcctl"));
+        c.current_dir(ROOT).arg("replay").arg(&log).args([
+            "--config",
+            CONFIG,
+            "--json",
+            "--tolerance",
+            "0",
+        ]);
+        if strict {
+            c.arg("--strict");
+        }
+        c.output().expect("imcctl runs")
+    };
+    let o = run(false);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("warning") && err.contains(&format!("cut.log: line {}", lines + 1)),
+        "{err}"
+    );
+    let rep: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(rep["diverged_ticks"].as_u64(), Some(0));
+    assert!(rep["compared"].as_u64().unwrap() > 9000, "{rep}");
+    assert!(rep["truncated"].as_str().unwrap().contains("cut short"));
+
+    let o = run(true);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains(&format!("line {}", lines + 1)), "{err}");
+}

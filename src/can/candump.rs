@@ -17,6 +17,10 @@
 //! `R`/`T` direction, the raw DLC suffix `_9`..`_F` of an 8-byte classic frame (accepted and
 //! dropped: [`Frame`] has no place for it), and skips blank lines and candump's `DROPCOUNT:`
 //! notices (counted in [`LogReader::dropcount_lines`]). CAN XL frames are refused.
+//! A malformed *last* line is reported as [`LogError::Truncated`], not
+//! [`LogError::Malformed`]: candump killed by a power loss leaves a log cut mid-line (or ending
+//! in a filesystem's unwritten NULs), and the lines before it are good. Callers choose whether
+//! to accept such a log.
 //! The FD flags nibble is bit 0 BRS, bit 1 ESI, bit 2 FDF; other bits are ignored.
 //!
 //! Writing produces what current can-utils prints: seconds zero-padded to 10 digits, upper
@@ -64,6 +68,15 @@ pub enum LogError {
         /// What is wrong.
         reason: String,
     },
+    /// The last line is malformed: the log was cut short while being written. Every line
+    /// before it was read.
+    #[error("line {line}: {reason} (the last line, cut short)")]
+    Truncated {
+        /// 1-based line number.
+        line: u64,
+        /// What is wrong.
+        reason: String,
+    },
     /// Reading failed.
     #[error("line {line}: read error: {reason}")]
     Io {
@@ -78,13 +91,25 @@ impl LogError {
     /// The 1-based line number.
     pub fn line(&self) -> u64 {
         match self {
-            LogError::Malformed { line, .. } | LogError::Io { line, .. } => *line,
+            LogError::Malformed { line, .. }
+            | LogError::Truncated { line, .. }
+            | LogError::Io { line, .. } => *line,
+        }
+    }
+
+    /// What is wrong, without the line number.
+    pub fn reason(&self) -> &str {
+        match self {
+            LogError::Malformed { reason, .. }
+            | LogError::Truncated { reason, .. }
+            | LogError::Io { reason, .. } => reason,
         }
     }
 }
 
 /// Streaming reader: an iterator of records, one line at a time. After a malformed line the
-/// iterator goes on with the next line; after a read error it ends.
+/// iterator goes on with the next line; after a read error or a [`LogError::Truncated`] last
+/// line it ends.
 pub struct LogReader<R> {
     input: R,
     buf: Vec<u8>,
@@ -142,10 +167,14 @@ impl<R: BufRead> Iterator for LogReader<R> {
                 Ok(Line::Blank) => {}
                 Ok(Line::DropCount) => self.dropcount_lines += 1,
                 Err(reason) => {
-                    return Some(Err(LogError::Malformed {
-                        line: self.line,
-                        reason,
-                    }))
+                    let line = self.line;
+                    // Nothing after it: the log ends in this line (a read error here is met
+                    // again, and reported, on the next call).
+                    if self.input.fill_buf().is_ok_and(|rest| rest.is_empty()) {
+                        self.done = true;
+                        return Some(Err(LogError::Truncated { line, reason }));
+                    }
+                    return Some(Err(LogError::Malformed { line, reason }));
                 }
             }
         }
@@ -665,6 +694,34 @@ mod tests {
         assert_eq!(r.next().unwrap().unwrap().t_ns, 3_000_000_000);
         assert!(r.next().is_none());
         assert_eq!(r.dropcount_lines(), 1);
+    }
+
+    #[test]
+    fn a_malformed_last_line_is_a_truncation_and_ends_the_log() {
+        let good = "(1.000000) c 123#11\n(2.000000) c 12#11\n(3.000000) c 123#22\n";
+        for cut in [
+            "(4.00",
+            "(4.000000) c 123#2",
+            "\0\0\0\0",
+            "(4.000000) c 1\n",
+        ] {
+            let log = format!("{good}{cut}");
+            let got: Vec<_> = LogReader::new(log.as_bytes()).collect();
+            assert_eq!(got.len(), 4, "{cut:?}: {got:?}");
+            assert!(got[0].is_ok() && got[2].is_ok(), "{cut:?}");
+            // The malformed line 2 is followed by more: an error, and reading goes on.
+            assert!(matches!(got[1], Err(LogError::Malformed { line: 2, .. })));
+            match &got[3] {
+                Err(e @ LogError::Truncated { line: 4, .. }) => {
+                    assert!(e.to_string().contains("cut short"), "{e}");
+                    assert!(!e.reason().contains("line"), "{e}");
+                }
+                other => panic!("{cut:?}: {other:?}"),
+            }
+        }
+        // A good last line without its newline is a record, not a truncation.
+        let got: Vec<_> = LogReader::new("(1.000000) c 123#11".as_bytes()).collect();
+        assert!(matches!(got[..], [Ok(_)]), "{got:?}");
     }
 
     #[test]

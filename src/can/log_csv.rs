@@ -32,6 +32,9 @@ pub struct CsvSummary {
     pub dropcount_lines: u64,
     /// Rows whose check was not `ok`.
     pub failed_checks: u64,
+    /// The log's last line was cut short ([`LogError::Truncated`]); the rows before it were
+    /// written. The caller decides whether that is acceptable.
+    pub truncated: Option<LogError>,
 }
 
 impl CsvSummary {
@@ -53,7 +56,8 @@ pub enum CsvError {
 }
 
 /// Decodes `log` through `dbc` and writes CSV to `out`. Stops at the first malformed line,
-/// after flushing the rows before it.
+/// after flushing the rows before it; a malformed last line is not an error but
+/// [`CsvSummary::truncated`].
 pub fn decode_log_csv<R: BufRead, W: Write>(
     dbc: &Dbc,
     log: R,
@@ -100,7 +104,14 @@ fn run<R: BufRead, W: Write>(dbc: &Dbc, log: R, out: &mut W) -> Result<CsvSummar
     let mut summary = CsvSummary::default();
     let mut reader = LogReader::new(log);
     for rec in reader.by_ref() {
-        let rec = rec?;
+        let rec = match rec {
+            Ok(rec) => rec,
+            Err(e @ LogError::Truncated { .. }) => {
+                summary.truncated = Some(e);
+                break;
+            }
+            Err(e) => return Err(e.into()),
+        };
         if rec.error_frame {
             summary.error_frames += 1;
             continue;
@@ -228,5 +239,17 @@ BO_ 512 TWO: 1 A
             2,
             "header and the first row stay printed"
         );
+    }
+
+    #[test]
+    fn a_cut_last_line_is_reported_not_an_error() {
+        let (text, r) = csv("(1.000000) c 100#0A00\n(1.010000) c 100#0B01\n(1.02");
+        let s = r.expect("the rows before the cut");
+        assert_eq!(s.rows, 2);
+        assert_eq!(text.lines().count(), 3);
+        assert!(matches!(
+            s.truncated,
+            Some(LogError::Truncated { line: 3, .. })
+        ));
     }
 }

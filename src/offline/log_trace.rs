@@ -3,7 +3,7 @@
 
 use std::io::BufRead;
 
-use crate::can::{Dbc, LogReader, MessageCodec};
+use crate::can::{Dbc, LogError, LogReader, MessageCodec};
 use crate::daemon::signals;
 
 use super::trace::{Trace, TraceError};
@@ -22,6 +22,9 @@ pub struct LogFacts {
     /// Log time of the first VEHICLE_DYNAMICS frame, s since the Unix epoch: the trace's
     /// t = 0, which is the emulator's start (it sends from its t = 0).
     pub t0_s: f64,
+    /// The log's last line was cut short (power lost while logging): the trace holds every
+    /// line before it. The caller decides whether to accept that.
+    pub truncated: Option<LogError>,
 }
 
 /// Message names the conversion looks for.
@@ -104,11 +107,20 @@ pub fn trace_from_log(
     let mut t0: Option<u64> = None;
     let t_of = |t0: Option<u64>, t_ns: u64| t0.map_or(0.0, |t0| (t_ns as f64 - t0 as f64) * 1e-9);
     for rec in LogReader::new(log) {
-        let rec = rec.map_err(|e| TraceError::Format {
-            path: path.to_string(),
-            line: e.line() as usize,
-            what: e.to_string(),
-        })?;
+        let rec = match rec {
+            Ok(rec) => rec,
+            Err(e @ LogError::Truncated { .. }) => {
+                facts.truncated = Some(e);
+                break;
+            }
+            Err(e) => {
+                return Err(TraceError::Format {
+                    path: path.to_string(),
+                    line: e.line() as usize,
+                    what: e.reason().to_string(),
+                })
+            }
+        };
         if rec.error_frame {
             continue;
         }

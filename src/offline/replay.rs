@@ -72,6 +72,9 @@ pub struct ReplayReport {
     /// The log's last command was imcd's shutdown frame (the safe command after SIGTERM),
     /// which is not a tick and is not compared.
     pub ended_with_safe_command: bool,
+    /// The log's last line was cut short (power lost while logging): what was wrong with it
+    /// (`line N: ...`). Everything before it was replayed; the caller decides whether to accept.
+    pub truncated: Option<String>,
 }
 
 impl ReplayReport {
@@ -212,11 +215,19 @@ pub fn replay<R: BufRead, W: Write>(
         first_divergence: None,
         tolerance,
         ended_with_safe_command: false,
+        truncated: None,
     };
     let mut iface = String::from("vcan0");
     let mut next_tick: Option<u64> = None;
     for rec in LogReader::new(log) {
-        let rec = rec?;
+        let rec = match rec {
+            Ok(rec) => rec,
+            Err(e @ LogError::Truncated { .. }) => {
+                rep.truncated = Some(e.to_string());
+                break;
+            }
+            Err(e) => return Err(e.into()),
+        };
         rep.frames_read += 1;
         if rec.error_frame {
             continue;

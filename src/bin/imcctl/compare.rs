@@ -15,6 +15,8 @@ pub struct Args {
     b: PathBuf,
     #[arg(long, help = crate::files::DBC_HELP)]
     dbc: Option<PathBuf>,
+    #[arg(long, help = crate::cut_log::STRICT_HELP)]
+    strict: bool,
     /// Largest accepted command difference, plant units (0.001 = 0.01 % throttle/brake).
     #[arg(long, default_value_t = 0.05)]
     tolerance: f64,
@@ -30,8 +32,13 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<i32> {
     let (dbc, _) = crate::files::load_dbc(args.dbc.as_deref())?;
     let names = LogNames::default();
-    let (a, _) = load_log(&args.a, &dbc, &names, args.pct_per_unit)?;
-    let (b, _) = load_log(&args.b, &dbc, &names, args.pct_per_unit)?;
+    let load = |p: &std::path::Path| -> anyhow::Result<_> {
+        let (trace, facts) = load_log(p, &dbc, &names, args.pct_per_unit)?;
+        let cut = facts.truncated.as_ref().map(ToString::to_string);
+        crate::cut_log::check("compare", p, cut.as_deref(), args.strict)?;
+        Ok(trace)
+    };
+    let (a, b) = (load(&args.a)?, load(&args.b)?);
     if a.is_empty() || b.is_empty() {
         anyhow::bail!(
             "{}: no VEHICLE_DYNAMICS frames to compare by",

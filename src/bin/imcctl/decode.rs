@@ -19,6 +19,8 @@ pub struct Args {
     pub log: PathBuf,
     #[arg(long, help = crate::files::DBC_HELP)]
     pub dbc: Option<PathBuf>,
+    #[arg(long, help = crate::cut_log::STRICT_HELP)]
+    pub strict: bool,
 }
 
 /// Runs `imcctl decode`: CSV on stdout, summary on stderr.
@@ -41,6 +43,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Err(e) => return Err(e.into()),
     };
     out.flush().context("writing CSV")?;
+    let cut = summary.truncated.as_ref().map(ToString::to_string);
+    crate::cut_log::check("decode", &args.log, cut.as_deref(), args.strict)?;
     let mut err = io::stderr().lock();
     let _ = writeln!(
         err,

@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 
 mod args;
 mod compare;
+mod cut_log;
 mod decode;
 mod design;
 mod fig42;

@@ -14,6 +14,8 @@ pub struct Args {
     inputs: Vec<PathBuf>,
     #[arg(long, help = crate::files::DBC_HELP)]
     dbc: Option<PathBuf>,
+    #[arg(long, help = crate::cut_log::STRICT_HELP)]
+    strict: bool,
     /// Throttle/brake percent per unit of effort, to draw a log's command as effort.
     #[arg(long, default_value_t = 10.0)]
     pct_per_unit: f64,
@@ -51,7 +53,10 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
                 Some(ref d) => d,
                 None => dbc.insert(crate::files::load_dbc(args.dbc.as_deref())?.0),
             };
-            load_log(p, d, &LogNames::default(), args.pct_per_unit)?.0
+            let (trace, facts) = load_log(p, d, &LogNames::default(), args.pct_per_unit)?;
+            let cut = facts.truncated.as_ref().map(ToString::to_string);
+            crate::cut_log::check("plot", p, cut.as_deref(), args.strict)?;
+            trace
         } else {
             Trace::load(p)?
         };

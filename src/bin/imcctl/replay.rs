@@ -36,6 +36,8 @@ pub struct Args {
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
+    #[arg(long, help = crate::cut_log::STRICT_HELP)]
+    strict: bool,
 }
 
 fn parse_ticks(s: &str) -> Result<TickSource, String> {
@@ -80,6 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         &mut out,
     )
     .with_context(|| args.log.display().to_string())?;
+    crate::cut_log::check("replay", &args.log, rep.truncated.as_deref(), args.strict)?;
     if args.ticks == TickSource::Recorded && rep.compared == 0 {
         anyhow::bail!(
             "{}: no recorded {} frames to compare with; use --ticks rate",

@@ -20,6 +20,8 @@ pub struct Args {
     labels: Vec<String>,
     #[arg(long, help = crate::files::DBC_HELP)]
     dbc: Option<PathBuf>,
+    #[arg(long, help = crate::cut_log::STRICT_HELP)]
+    strict: bool,
     /// Print JSON.
     #[arg(long)]
     json: bool,
@@ -53,6 +55,8 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             &LogNames::default(),
             sc.actuator.throttle_pct_per_unit,
         )?;
+        let cut = facts.truncated.as_ref().map(ToString::to_string);
+        crate::cut_log::check("summary", p, cut.as_deref(), args.strict)?;
         match summarise(&label, &tr, &facts, &marks, ts, sc.duration_s) {
             Some(s) => out.push(s),
             None => {
