@@ -25,8 +25,8 @@ use tracing::info;
 #[command(name = "imcd-plant", version)]
 struct Args {
     /// Scenario file (TOML, see scenarios/README.md).
-    #[arg(long)]
-    scenario: PathBuf,
+    #[arg(long, required_unless_present = "generate_docs")]
+    scenario: Option<PathBuf>,
     /// CAN interface.
     #[arg(long, default_value = "vcan0")]
     interface: String,
@@ -41,7 +41,13 @@ struct Args {
     /// Check the scenario and the DBC, say so and exit, without opening the bus.
     #[arg(long)]
     check: bool,
+    /// Write the man page and shell completions into DIR and exit (for scripts/package).
+    #[arg(long, value_name = "DIR", hide = true, exclusive = true)]
+    generate_docs: Option<PathBuf>,
 }
+
+#[path = "support/docs.rs"]
+mod docs;
 
 fn main() -> ExitCode {
     let args = Args::parse();
@@ -74,13 +80,17 @@ fn load_dbc(flag: Option<&Path>) -> anyhow::Result<Dbc> {
 }
 
 fn wire(args: Args) -> anyhow::Result<()> {
-    let scenario = Scenario::from_file(&args.scenario)?;
+    if let Some(dir) = &args.generate_docs {
+        return docs::generate(<Args as clap::CommandFactory>::command(), dir);
+    }
+    let scenario_path = args.scenario.clone().context("--scenario is required")?;
+    let scenario = Scenario::from_file(&scenario_path)?;
     let dbc = load_dbc(args.dbc.as_deref())?;
     let mut node = PlantNode::new(&scenario, &dbc)?;
     if args.check {
         println!(
             "{}: ok ({} s, {} driver events, {} disturbances, {} faults)",
-            args.scenario.display(),
+            scenario_path.display(),
             scenario.duration_s,
             scenario.driver.len(),
             scenario.disturbances.len(),
@@ -122,7 +132,7 @@ fn wire(args: Args) -> anyhow::Result<()> {
         .context("starting the receive thread")?;
 
     info!(
-        scenario = %args.scenario.display(),
+        scenario = %scenario_path.display(),
         description = %scenario.description,
         interface = %args.interface,
         duration_s = scenario.duration_s,

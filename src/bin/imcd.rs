@@ -32,7 +32,13 @@ struct Cli {
     /// More log detail: -v debug, -vv trace (RUST_LOG, when set, takes precedence).
     #[arg(short, long, action = clap::ArgAction::Count)]
     verbose: u8,
+    /// Write the man page and shell completions into DIR and exit (for scripts/package).
+    #[arg(long, value_name = "DIR", hide = true, exclusive = true)]
+    generate_docs: Option<PathBuf>,
 }
+
+#[path = "support/docs.rs"]
+mod docs;
 
 fn main() -> ExitCode {
     if let Err(e) = imcd::daemon::shutdown::install() {
@@ -68,6 +74,9 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
+    if let Some(dir) = &cli.generate_docs {
+        return docs::generate(<Cli as clap::CommandFactory>::command(), dir);
+    }
     let overrides = Overrides {
         interface: cli.interface,
         allow_unstable: cli.allow_unstable,

@@ -5,7 +5,8 @@
 //! 1. **Installed** (the Debian package, or `install` under some prefix): the executable is
 //!    `PREFIX/bin/NAME` and `PREFIX/share/imcd/` exists. The DBC is
 //!    `PREFIX/share/imcd/imcd.dbc`; the configuration `/etc/imcd/imcd.toml` for the prefix `/usr`
-//!    (the Filesystem Hierarchy Standard's place), `PREFIX/etc/imcd/imcd.toml` for any other.
+//!    (the Filesystem Hierarchy Standard's place; `ROOT/etc` for `ROOT/usr`, as in a package
+//!    unpacked under a throwaway root), `PREFIX/etc/imcd/imcd.toml` for any other.
 //! 2. **Built from the source tree**: any other executable, when the source tree it was built
 //!    from (`CARGO_MANIFEST_DIR` at build time) still holds `dbc/imcd.dbc`. The DBC is that
 //!    file and the configuration the tree's `systemd/imcd.toml`, whatever the current directory
@@ -83,12 +84,14 @@ pub fn defaults_for(exe: Option<&Path>, source_tree: &Path) -> Defaults {
     }
 }
 
-/// The configuration of an install under `prefix`: /etc for /usr, as the FHS has it.
+/// The configuration of an install under `prefix`: /etc for /usr (ROOT/etc for ROOT/usr), as
+/// the FHS has it; PREFIX/etc for any other prefix.
 fn installed_config(prefix: &Path) -> PathBuf {
-    if prefix == Path::new("/usr") {
-        PathBuf::from("/etc/imcd/imcd.toml")
-    } else {
-        prefix.join("etc/imcd/imcd.toml")
+    match prefix.parent() {
+        Some(root) if prefix.file_name().is_some_and(|n| n == "usr") => {
+            root.join("etc/imcd/imcd.toml")
+        }
+        _ => prefix.join("etc/imcd/imcd.toml"),
     }
 }
 
@@ -134,8 +137,16 @@ mod tests {
             Path::new("/etc/imcd/imcd.toml")
         );
         assert_eq!(
+            installed_config(Path::new("/tmp/root/usr")),
+            Path::new("/tmp/root/etc/imcd/imcd.toml")
+        );
+        assert_eq!(
             installed_config(Path::new("/usr/local")),
             Path::new("/usr/local/etc/imcd/imcd.toml")
+        );
+        assert_eq!(
+            installed_config(Path::new("/opt/imcd")),
+            Path::new("/opt/imcd/etc/imcd/imcd.toml")
         );
     }
 

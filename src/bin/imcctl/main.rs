@@ -44,7 +44,16 @@ enum Command {
     Compare(compare::Args),
     /// Print a candump log's frames decoded through a DBC, as CSV on stdout.
     Decode(decode::Args),
+    /// Write the man pages and shell completions into DIR (for scripts/package).
+    #[command(hide = true)]
+    GenerateDocs {
+        /// The folder.
+        dir: std::path::PathBuf,
+    },
 }
+
+#[path = "../support/docs.rs"]
+mod docs;
 
 fn main() {
     // Die quietly on a closed pipe (`imcctl decode log | head`), as Unix filters do, instead
@@ -63,6 +72,9 @@ fn main() {
         Command::Summary(a) => summary::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Decode(a) => decode::run(a).map(|()| 0),
+        Command::GenerateDocs { dir } => {
+            docs::generate(<Cli as clap::CommandFactory>::command(), &dir).map(|()| 0)
+        }
     };
     match result {
         Ok(code) => std::process::exit(code),
