@@ -43,11 +43,12 @@ for path in ./usr/bin/imcd ./usr/bin/imcd-plant ./usr/bin/imcctl \
     grep -qE " $path\$" <<<"$LIST" || fail "the package lacks $path"
 done
 ! grep -vqE '^[-dl][rwx-]{9} root/root ' <<<"$LIST" || fail "files not owned by root/root"
-grep -E ' ./usr/bin/' <<<"$LIST" | grep -qvE '^-rwxr-xr-x ' && fail "a program is not 0755"
+grep -E ' ./usr/bin/[^/]+$' <<<"$LIST" | grep -qvE '^-rwxr-xr-x ' && fail "a program is not 0755"
 ! grep -qE 'target/|/work/|\.\./' <<<"$LIST" || fail "build paths in the package"
 # Nothing enables a unit: no symlinks into *.wants, and the maintainer scripts call no enable.
 ! grep -q '\.wants/' <<<"$LIST" || fail "the package enables a unit"
-! dpkg-deb --ctrl-tarfile "$DEB" | tar -xO ./postinst | grep -qE 'enable|start' ||
+! dpkg-deb --ctrl-tarfile "$DEB" | tar -xO ./postinst | grep -v '^ *#' |
+    grep -qE '(systemctl|deb-systemd-helper|deb-systemd-invoke|invoke-rc.d).*(enable|start)' ||
     fail "postinst enables or starts a unit"
 
 # ---------------------------------------------------------------- install in a throwaway root
