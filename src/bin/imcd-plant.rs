@@ -3,7 +3,7 @@
 
 use std::fs::File;
 use std::io::BufWriter;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::mpsc;
 
@@ -12,6 +12,7 @@ use clap::Parser;
 use imcd::can::bus::FrameId;
 use imcd::can::socketcan::{SocketCanBus, SocketCanConfig};
 use imcd::can::{Bus, Dbc, RxFilter};
+use imcd::daemon::files;
 use imcd::plant::csv_log::CsvLog;
 use imcd::plant::realtime::{install_stop_signals, MonotonicClock};
 use imcd::plant::runner::{forward_rx, run, ChannelInbox, DeadlineClock};
@@ -24,21 +25,29 @@ use tracing::info;
 #[command(name = "imcd-plant", version)]
 struct Args {
     /// Scenario file (TOML, see scenarios/README.md).
-    #[arg(long)]
-    scenario: PathBuf,
+    #[arg(long, required_unless_present = "generate_docs")]
+    scenario: Option<PathBuf>,
     /// CAN interface.
     #[arg(long, default_value = "vcan0")]
     interface: String,
-    /// The bus contract (DBC).
-    #[arg(long, default_value = "dbc/imcd.dbc")]
-    dbc: PathBuf,
+    /// The bus contract (DBC) (default: PREFIX/share/imcd/imcd.dbc when installed as
+    /// PREFIX/bin/imcd-plant, else the source tree's dbc/imcd.dbc, else
+    /// /usr/share/imcd/imcd.dbc).
+    #[arg(long)]
+    dbc: Option<PathBuf>,
     /// Write one CSV row per sensor output time (plant state, effort, disturbances).
     #[arg(long)]
     log_csv: Option<PathBuf>,
     /// Check the scenario and the DBC, say so and exit, without opening the bus.
     #[arg(long)]
     check: bool,
+    /// Write the man page and shell completions into DIR and exit (for scripts/package).
+    #[arg(long, value_name = "DIR", hide = true, exclusive = true)]
+    generate_docs: Option<PathBuf>,
 }
+
+#[path = "support/docs.rs"]
+mod docs;
 
 fn main() -> ExitCode {
     let args = Args::parse();
@@ -58,14 +67,30 @@ fn main() -> ExitCode {
     }
 }
 
+/// The flag's DBC, or the default one (`imcd::daemon::files`); errors name the file once.
+fn load_dbc(flag: Option<&Path>) -> anyhow::Result<Dbc> {
+    match flag {
+        Some(p) => Ok(Dbc::from_file(p)?),
+        None => {
+            let d = files::defaults();
+            Dbc::from_file(&d.dbc)
+                .map_err(|e| anyhow!("{e} (the default DBC, {}; choose one with --dbc)", d.origin))
+        }
+    }
+}
+
 fn wire(args: Args) -> anyhow::Result<()> {
-    let scenario = Scenario::from_file(&args.scenario)?;
-    let dbc = Dbc::from_file(&args.dbc).map_err(|e| anyhow!("{}: {e}", args.dbc.display()))?;
+    if let Some(dir) = &args.generate_docs {
+        return docs::generate(<Args as clap::CommandFactory>::command(), dir);
+    }
+    let scenario_path = args.scenario.clone().context("--scenario is required")?;
+    let scenario = Scenario::from_file(&scenario_path)?;
+    let dbc = load_dbc(args.dbc.as_deref())?;
     let mut node = PlantNode::new(&scenario, &dbc)?;
     if args.check {
         println!(
             "{}: ok ({} s, {} driver events, {} disturbances, {} faults)",
-            args.scenario.display(),
+            scenario_path.display(),
             scenario.duration_s,
             scenario.driver.len(),
             scenario.disturbances.len(),
@@ -107,7 +132,7 @@ fn wire(args: Args) -> anyhow::Result<()> {
         .context("starting the receive thread")?;
 
     info!(
-        scenario = %args.scenario.display(),
+        scenario = %scenario_path.display(),
         description = %scenario.description,
         interface = %args.interface,
         duration_s = scenario.duration_s,

@@ -10,6 +10,7 @@ pub mod config;
 pub mod control_loop;
 pub mod dbc_check;
 pub mod exit;
+pub mod files;
 pub mod health;
 pub mod histogram;
 pub mod logging;

@@ -3,7 +3,6 @@
 
 use std::path::PathBuf;
 
-use imcd::can::Dbc;
 use imcd::offline::compare::compare_commands;
 use imcd::offline::log_trace::{load_log, LogNames};
 
@@ -14,9 +13,10 @@ pub struct Args {
     a: PathBuf,
     /// The run to compare with it.
     b: PathBuf,
-    /// The DBC.
-    #[arg(long, default_value = "dbc/imcd.dbc")]
-    dbc: PathBuf,
+    #[arg(long, help = crate::files::DBC_HELP)]
+    dbc: Option<PathBuf>,
+    #[arg(long, help = crate::cut_log::STRICT_HELP)]
+    strict: bool,
     /// Largest accepted command difference, plant units (0.001 = 0.01 % throttle/brake).
     #[arg(long, default_value_t = 0.05)]
     tolerance: f64,
@@ -30,10 +30,15 @@ pub struct Args {
 
 /// Runs `imcctl compare`; exits 2 when some command differs by more than the tolerance.
 pub fn run(args: Args) -> anyhow::Result<i32> {
-    let dbc = Dbc::from_file(&args.dbc)?;
+    let (dbc, _) = crate::files::load_dbc(args.dbc.as_deref())?;
     let names = LogNames::default();
-    let (a, _) = load_log(&args.a, &dbc, &names, args.pct_per_unit)?;
-    let (b, _) = load_log(&args.b, &dbc, &names, args.pct_per_unit)?;
+    let load = |p: &std::path::Path| -> anyhow::Result<_> {
+        let (trace, facts) = load_log(p, &dbc, &names, args.pct_per_unit)?;
+        let cut = facts.truncated.as_ref().map(ToString::to_string);
+        crate::cut_log::check("compare", p, cut.as_deref(), args.strict)?;
+        Ok(trace)
+    };
+    let (a, b) = (load(&args.a)?, load(&args.b)?);
     if a.is_empty() || b.is_empty() {
         anyhow::bail!(
             "{}: no VEHICLE_DYNAMICS frames to compare by",

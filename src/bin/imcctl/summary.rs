@@ -2,7 +2,6 @@
 
 use std::path::PathBuf;
 
-use imcd::can::Dbc;
 use imcd::offline::log_trace::{load_log, LogNames};
 use imcd::offline::summary::{summarise, Marks};
 use imcd::plant::scenario::Scenario;
@@ -19,9 +18,10 @@ pub struct Args {
     /// Labels, one per log (default: the file names).
     #[arg(long = "label")]
     labels: Vec<String>,
-    /// The DBC.
-    #[arg(long, default_value = "dbc/imcd.dbc")]
-    dbc: PathBuf,
+    #[arg(long, help = crate::files::DBC_HELP)]
+    dbc: Option<PathBuf>,
+    #[arg(long, help = crate::cut_log::STRICT_HELP)]
+    strict: bool,
     /// Print JSON.
     #[arg(long)]
     json: bool,
@@ -39,7 +39,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             args.scenario.display()
         )
     })?;
-    let dbc = Dbc::from_file(&args.dbc)?;
+    let (dbc, _) = crate::files::load_dbc(args.dbc.as_deref())?;
     let ts = 1.0 / sc.timing.output_rate_hz;
     let mut out = Vec::new();
     let mut code = 0;
@@ -55,6 +55,8 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             &LogNames::default(),
             sc.actuator.throttle_pct_per_unit,
         )?;
+        let cut = facts.truncated.as_ref().map(ToString::to_string);
+        crate::cut_log::check("summary", p, cut.as_deref(), args.strict)?;
         match summarise(&label, &tr, &facts, &marks, ts, sc.duration_s) {
             Some(s) => out.push(s),
             None => {
