@@ -4,7 +4,7 @@
 mod plant_support;
 
 use imcd::can::{Dbc, DecodeError, RxConfig, RxEvent, RxMonitor};
-use imcd::plant::Emitted;
+use imcd::plant::{Emitted, PlantNode};
 use plant_support::*;
 
 const WS: u32 = 0x200;
@@ -260,4 +260,88 @@ fn all_modes_in_sequence() {
     assert!(f.dropped > 0 && f.frozen == 50 && f.corrupted_crc == 50 && f.wrong_dlc == 50);
     assert!(f.delayed > 0 && f.foreign == 50);
     assert!(!frames_of(&out, ACT).is_empty());
+}
+
+#[test]
+fn jump_the_counter() {
+    let dbc = dbc();
+    let out = run("scenarios/faults/jump-counter.toml");
+    let ws = frames_of(&out, WS);
+    assert_eq!(ws.len(), 1200, "nothing lost: only the counter jumps");
+    for w in ws.windows(2) {
+        let gap = (counter(&dbc, &w[1]) + 16 - counter(&dbc, &w[0])) % 16;
+        let want = if inside(&w[1]) { 3 } else { 1 };
+        assert_eq!(gap, want, "counter step at {} ns", w[1].t_ns);
+    }
+    // imcd's receive monitor sees jumps in the window (bar the frames that resynchronise it
+    // after it went stale for want of a good frame) and nothing wrong outside it.
+    let events = judge(&dbc, &ws);
+    let mut jumps = 0;
+    for (t, e) in &events {
+        if (A..B).contains(t) {
+            assert!(matches!(e, RxEvent::CounterJump { .. } | RxEvent::Ok), "{e:?} at {t}");
+            jumps += usize::from(*e != RxEvent::Ok);
+        } else {
+            assert_eq!(*e, RxEvent::Ok, "at {t}");
+        }
+    }
+    assert!(jumps >= 75, "{jumps} of 100 frames judged a counter jump");
+    assert!(all_ok(&dbc, &frames_of(&out, VD)));
+}
+
+/// VEHICLE_DYNAMICS frames whose CRC and counter check out but whose signal is out of the
+/// DBC range exactly inside the window, with the given value there.
+fn raw_fault(rel: &str, signal_name: &str, want: f64) {
+    let dbc = dbc();
+    let out = run(rel);
+    let m = dbc.message("VEHICLE_DYNAMICS").unwrap();
+    let i = m.signal_index(signal_name).unwrap();
+    let mut v = vec![0.0; m.signals().len()];
+    let vd = frames_of(&out, VD);
+    assert_eq!(vd.len(), 1200);
+    for e in &vd {
+        let info = m.decode(&e.frame, &mut v).expect("CRC and length stay valid");
+        if inside(e) {
+            assert_eq!(info.out_of_range, Some(i), "at {}", e.t_ns);
+            assert!((v[i] - want).abs() < 1e-9, "{} at {}", v[i], e.t_ns);
+        } else {
+            assert_eq!(info.out_of_range, None, "at {}", e.t_ns);
+        }
+    }
+    let events = judge(&dbc, &vd);
+    assert!(events
+        .iter()
+        .all(|(t, e)| (A..B).contains(t) == matches!(e, RxEvent::Range(_))));
+}
+
+#[test]
+fn raw_value_out_of_range_speed() {
+    raw_fault("scenarios/faults/raw-speed.toml", "VEHICLE_SPEED", 655.35);
+}
+
+#[test]
+fn raw_value_negative_slip() {
+    raw_fault("scenarios/faults/raw-slip.toml", "SLIP_RATIO", -2.048);
+}
+
+#[test]
+fn raw_value_faults_name_a_real_signal_and_a_raw_that_fits() {
+    let base = std::fs::read_to_string(root().join("scenarios/faults/raw-slip.toml")).unwrap();
+    for (from, to, what) in [
+        ("signal = \"SLIP_RATIO\"", "signal = \"SLIP\"", "has no signal \"SLIP\""),
+        ("raw = -2048", "raw = -2049", "does not fit SLIP_RATIO's 12-bit field"),
+        ("signal = \"SLIP_RATIO\"", "signal = \"CRC\"", "is the counter or CRC"),
+    ] {
+        let s = scenario(&base.replace(from, to));
+        let e = PlantNode::new(&s, &dbc()).unwrap_err().to_string();
+        assert!(e.contains(what), "{e}");
+    }
+    let all = base.replace("message = \"VEHICLE_DYNAMICS\"", "message = \"all\"");
+    let e = imcd::plant::Scenario::parse(&all, "t").unwrap_err().to_string();
+    assert!(e.contains("fault[1].message"), "{e}");
+    let jump = std::fs::read_to_string(root().join("scenarios/faults/jump-counter.toml")).unwrap();
+    let e = imcd::plant::Scenario::parse(&jump.replace("step = 3", "step = 1"), "t")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("fault[1].step"), "{e}");
 }

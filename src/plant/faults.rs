@@ -1,8 +1,9 @@
 //! The bus-fault schedule applied to the emulator's outgoing frames.
 //!
 //! Pipeline for each frame the emulator generates, in this order: `stop` (not generated, its
-//! counter does not advance) -> `freeze-counter` (encoded with the frozen value, valid CRC)
-//! -> `corrupt-crc` (CRC byte inverted) -> `wrong-dlc` (truncated or zero-padded) -> `drop`
+//! counter does not advance) -> `jump-counter` (the counter skips ahead) -> `freeze-counter`
+//! (encoded with the frozen value, valid CRC) -> `raw-value` (a signal's raw bits replaced,
+//! CRC recomputed) -> `corrupt-crc` (CRC byte inverted) -> `wrong-dlc` (truncated or zero-padded) -> `drop`
 //! (lost after its counter was used) -> `delay` (held back, order within a message kept).
 //! The foreign sender is separate: ACTUATOR_CMD frames from this node.
 
@@ -20,6 +21,8 @@ enum Action {
     Stop,
     Drop(f64),
     Freeze,
+    Jump(u8),
+    Raw(i64),
     CorruptCrc,
     WrongDlc(Option<u8>),
     Delay(u64),
@@ -33,6 +36,8 @@ struct Window {
     action: Action,
     kind: &'static str,
     message: String,
+    /// The signal of a raw-value fault (empty for the other kinds).
+    signal: String,
     was_active: bool,
 }
 
@@ -66,6 +71,10 @@ pub struct FaultStats {
     pub dropped: u64,
     /// Frames sent with a frozen counter (the first of a window included).
     pub frozen: u64,
+    /// Frames sent with a counter that skipped ahead (jump-counter).
+    pub jumped: u64,
+    /// Frames sent with a replaced raw signal value (raw-value).
+    pub raw_values: u64,
     /// Frames sent with an inverted CRC.
     pub corrupted_crc: u64,
     /// Frames sent with a wrong length.
@@ -92,6 +101,8 @@ pub struct Faults {
     foreign: Vec<Foreign>,
     rng: Pcg32,
     frozen: [Option<u8>; 3],
+    /// What jump-counter windows added to each message's counter so far.
+    jump_offset: [u16; 3],
     queue: Vec<Queued>,
     last_due: [u64; 3],
     seq: u64,
@@ -111,6 +122,8 @@ impl Faults {
                 Fault::Stop { .. } => Action::Stop,
                 Fault::Drop { fraction, .. } => Action::Drop(*fraction),
                 Fault::FreezeCounter { .. } => Action::Freeze,
+                Fault::JumpCounter { step, .. } => Action::Jump(*step),
+                Fault::RawValue { raw, .. } => Action::Raw(*raw),
                 Fault::CorruptCrc { .. } => Action::CorruptCrc,
                 Fault::WrongDlc { dlc, .. } => Action::WrongDlc(*dlc),
                 Fault::Delay { delay_ms, .. } => Action::Delay(secs_to_ns(delay_ms * 1e-3)),
@@ -135,6 +148,10 @@ impl Faults {
             };
             let message = f.message().unwrap_or("all").to_string();
             let targets = TARGET_MESSAGES.map(|m| message == "all" || message == m);
+            let signal = match f {
+                Fault::RawValue { signal, .. } => signal.clone(),
+                _ => String::new(),
+            };
             windows.push(Window {
                 start_ns,
                 end_ns,
@@ -142,6 +159,7 @@ impl Faults {
                 action,
                 kind: f.kind_name(),
                 message,
+                signal,
                 was_active: false,
             });
         }
@@ -150,6 +168,7 @@ impl Faults {
             foreign,
             rng: Pcg32::new(seed, 0x6661_756c_7473), // stream "faults"
             frozen: [None; 3],
+            jump_offset: [0; 3],
             queue: Vec::new(),
             last_due: [0; 3],
             seq: 0,
@@ -184,8 +203,19 @@ impl Faults {
         s
     }
 
-    /// The counter to send: `natural`, or the value frozen at the start of a freeze window.
-    pub fn counter(&mut self, slot: Slot, t_ns: u64, natural: u8) -> u8 {
+    /// The counter to send: `natural` plus what jump windows added (modulo `modulus`, the
+    /// message's counter range), or the value frozen at the start of a freeze window.
+    pub fn counter(&mut self, slot: Slot, t_ns: u64, natural: u8, modulus: u16) -> u8 {
+        let m = modulus.max(1);
+        let jump = self.windows.iter().find_map(|w| match w.action {
+            Action::Jump(step) if w.covers(slot, t_ns) => Some(step),
+            _ => None,
+        });
+        if let Some(step) = jump {
+            self.jump_offset[slot] = (self.jump_offset[slot] + u16::from(step) - 1) % m;
+            self.stats.jumped += 1;
+        }
+        let natural = ((u16::from(natural) + self.jump_offset[slot]) % m) as u8;
         if self.any(slot, t_ns, |a| *a == Action::Freeze) {
             self.stats.frozen += 1;
             *self.frozen[slot].get_or_insert(natural)
@@ -193,6 +223,19 @@ impl Faults {
             self.frozen[slot] = None;
             natural
         }
+    }
+
+    /// The `(signal, raw)` of a raw-value window covering `slot` at `t_ns`.
+    pub fn raw_value(&self, slot: Slot, t_ns: u64) -> Option<(&str, i64)> {
+        self.windows.iter().find_map(|w| match w.action {
+            Action::Raw(raw) if w.covers(slot, t_ns) => Some((w.signal.as_str(), raw)),
+            _ => None,
+        })
+    }
+
+    /// Counts one frame sent with a replaced raw value.
+    pub fn count_raw_value(&mut self) {
+        self.stats.raw_values += 1;
     }
 
     /// Applies CRC corruption and wrong length to an encoded frame.
@@ -343,6 +386,42 @@ mod tests {
         assert!(!f.stopped(0, 1_500_000_000));
         assert!(!f.stopped(1, 1_200_000_000));
         assert_eq!(f.stats().stopped, 2);
+    }
+
+    #[test]
+    fn jump_counter_skips_inside_the_window_and_runs_on_after_it() {
+        let j = Fault::JumpCounter {
+            start_s: 1.0,
+            duration_s: 0.025,
+            message: "WHEEL_SPEEDS".into(),
+            step: 3,
+        };
+        let mut f = Faults::new(&[j], 1);
+        let ms = 1_000_000;
+        // Natural counters 0, 1, 2, ... every 10 ms from 0.99 s; the window covers 1.00-1.02 s.
+        let sent: Vec<u8> = (0..6u8)
+            .map(|k| f.counter(0, 990 * ms + u64::from(k) * 10 * ms, k, 16))
+            .collect();
+        assert_eq!(sent, vec![0, 3, 6, 9, 10, 11]);
+        // Another message is untouched, and the offset wraps with the counter.
+        assert_eq!(f.counter(1, 1000 * ms, 15, 16), 15);
+        assert_eq!(f.counter(0, 2000 * ms, 15, 16), (15 + 6) % 16);
+        assert_eq!(f.stats().jumped, 3);
+    }
+
+    #[test]
+    fn raw_value_names_its_signal_inside_the_window_only() {
+        let r = Fault::RawValue {
+            start_s: 1.0,
+            duration_s: 0.5,
+            message: "VEHICLE_DYNAMICS".into(),
+            signal: "VEHICLE_SPEED".into(),
+            raw: 0xFFFF,
+        };
+        let f = Faults::new(&[r], 1);
+        assert_eq!(f.raw_value(1, 1_000_000_000), Some(("VEHICLE_SPEED", 0xFFFF)));
+        assert_eq!(f.raw_value(1, 1_500_000_000), None);
+        assert_eq!(f.raw_value(0, 1_200_000_000), None);
     }
 
     #[test]

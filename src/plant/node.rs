@@ -142,6 +142,48 @@ pub struct PlantNode {
     foreign_due: Vec<Foreign>,
 }
 
+/// A raw-value fault must name a signal of its message, with a raw value its field holds.
+fn check_raw_value(f: &super::scenario::Fault, msgs: &[OutMessage; 3]) -> Result<(), PlantError> {
+    let super::scenario::Fault::RawValue {
+        message,
+        signal,
+        raw,
+        ..
+    } = f
+    else {
+        return Ok(());
+    };
+    let Some(m) = msgs.iter().find(|m| m.codec().name() == message) else {
+        return Ok(()); // the scenario check already refused the message name
+    };
+    let bad = |reason: String| PlantError::Parameter {
+        name: "fault.signal",
+        reason,
+    };
+    let i = m
+        .codec()
+        .signal_index(signal)
+        .ok_or_else(|| bad(format!("raw-value fault: {message} has no signal {signal:?}")))?;
+    let s = &m.codec().signals()[i];
+    if s.role() != crate::can::SignalRole::Data {
+        return Err(bad(format!(
+            "raw-value fault: {signal} is the counter or CRC (use jump-counter, freeze-counter or corrupt-crc)"
+        )));
+    }
+    let bits = u32::from(s.size()).min(63);
+    let (lo, hi) = match s.kind() {
+        crate::can::ValueKind::Signed => (-(1i64 << (bits - 1)), (1i64 << (bits - 1)) - 1),
+        _ => (0, (1i64 << bits) - 1),
+    };
+    if !(lo..=hi).contains(raw) {
+        return Err(bad(format!(
+            "raw-value fault: raw {raw} does not fit {signal}'s {}-bit field ({lo}..={hi})",
+            s.size()
+        )));
+    }
+    Ok(())
+}
+
 fn idx<const N: usize>(v: Vec<usize>) -> [usize; N] {
     let mut a = [0; N];
     a.copy_from_slice(&v);
@@ -193,6 +235,9 @@ impl PlantNode {
                     }
                 }
             }
+        }
+        for f in &s.faults {
+            check_raw_value(f, &msgs)?;
         }
         Ok(PlantNode {
             model,
@@ -433,7 +478,8 @@ impl PlantNode {
             return;
         }
         let natural = self.msgs[slot].take_counter();
-        let counter = self.faults.counter(slot, t, natural);
+        let modulus = self.msgs[slot].codec().counter_modulus().unwrap_or(1);
+        let counter = self.faults.counter(slot, t, natural, modulus);
         let frame = match self.msgs[slot].encode(counter) {
             Ok(f) => f,
             Err(e) => {
@@ -441,6 +487,17 @@ impl PlantNode {
                 self.encode_failed(&name, &e);
                 return;
             }
+        };
+        let raw = self.faults.raw_value(slot, t).and_then(|(name, raw)| {
+            // Checked in new(): every raw-value fault's signal is in its message.
+            self.msgs[slot].codec().signal_index(name).map(|i| (i, raw))
+        });
+        let frame = match raw {
+            Some((i, raw)) => {
+                self.faults.count_raw_value();
+                self.msgs[slot].with_raw(frame, i, raw)
+            }
+            None => frame,
         };
         let frame = self
             .faults

@@ -70,6 +70,20 @@ impl OutMessage {
         self.codec.encode(&self.values, counter)
     }
 
+    /// `frame` (this message, as [`Self::encode`] made it) with signal `i`'s raw field set to
+    /// `raw` (two's complement for signed fields) and the CRC recomputed: a well-formed frame
+    /// carrying a value the encoder would refuse.
+    pub fn with_raw(&self, frame: Frame, i: usize, raw: i64) -> Frame {
+        let c = &self.codec;
+        let mut f = frame;
+        c.signals[i].insert(f.data_mut(), raw as u64);
+        if let Some(k) = c.crc {
+            let crc = crate::can::crc::frame_crc(c.data_id.unwrap_or(0), f.data(), c.crc_byte);
+            c.signals[k].insert(f.data_mut(), u64::from(crc));
+        }
+        f
+    }
+
     /// Byte index of the CRC in the payload, when the message has one.
     pub fn crc_byte(&self) -> Option<usize> {
         let i = self.codec.crc_index()?;

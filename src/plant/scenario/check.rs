@@ -269,6 +269,14 @@ fn fault(k: &str, f: &Fault) -> R {
     }
     match f {
         Fault::Drop { fraction, .. } => within(&format!("{k}.fraction"), *fraction, 0.0, 1.0),
+        Fault::JumpCounter { step, .. } if !(2..=15).contains(step) => Err(bad(
+            format!("{k}.step"),
+            format!("a jump advances the 4-bit counter by 2..=15, got {step}"),
+        )),
+        Fault::RawValue { message, .. } if message == "all" => Err(bad(
+            format!("{k}.message"),
+            "raw-value names one message (the one carrying the signal), not \"all\"",
+        )),
         Fault::WrongDlc { dlc: Some(d), .. } if *d > 8 => Err(bad(
             format!("{k}.dlc"),
             format!("classic CAN carries 0..=8 bytes, got {d}"),

@@ -314,6 +314,10 @@ fn default_true() -> bool {
     true
 }
 
+fn default_jump_step() -> u8 {
+    2
+}
+
 /// A bus fault (`[[fault]]`, selected by `kind`), active from `start_s` for `duration_s`.
 /// `message` is `WHEEL_SPEEDS`, `VEHICLE_DYNAMICS`, `CRUISE_CMD` or `all` (default).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -351,6 +355,35 @@ pub enum Fault {
         /// Target message.
         #[serde(default = "all_messages")]
         message: String,
+    },
+    /// Each frame's counter advances by `step` instead of 1 (CRC valid), so the receiver
+    /// sees a skipped counter on every frame; afterwards it runs on from where it got to.
+    JumpCounter {
+        /// Start, s.
+        start_s: f64,
+        /// Length, s.
+        duration_s: f64,
+        /// Target message.
+        #[serde(default = "all_messages")]
+        message: String,
+        /// Counter advance per frame, 2..=15 (default 2).
+        #[serde(default = "default_jump_step")]
+        step: u8,
+    },
+    /// The raw field of `signal` carries `raw` (two's complement for signed signals), with
+    /// a valid counter and CRC: values the sender's saturation never produces (out of the
+    /// DBC range, or the all-ones "not available" pattern).
+    RawValue {
+        /// Start, s.
+        start_s: f64,
+        /// Length, s.
+        duration_s: f64,
+        /// Target message (one that has `signal`).
+        message: String,
+        /// The DBC signal whose raw bits are replaced.
+        signal: String,
+        /// The raw integer written, within what the field holds.
+        raw: i64,
     },
     /// The CRC byte is inverted.
     CorruptCrc {
@@ -428,6 +461,16 @@ impl Fault {
                 duration_s,
                 ..
             }
+            | Fault::JumpCounter {
+                start_s,
+                duration_s,
+                ..
+            }
+            | Fault::RawValue {
+                start_s,
+                duration_s,
+                ..
+            }
             | Fault::CorruptCrc {
                 start_s,
                 duration_s,
@@ -458,6 +501,8 @@ impl Fault {
             Fault::Stop { message, .. }
             | Fault::Drop { message, .. }
             | Fault::FreezeCounter { message, .. }
+            | Fault::JumpCounter { message, .. }
+            | Fault::RawValue { message, .. }
             | Fault::CorruptCrc { message, .. }
             | Fault::WrongDlc { message, .. }
             | Fault::Delay { message, .. } => Some(message),
@@ -471,6 +516,8 @@ impl Fault {
             Fault::Stop { .. } => "stop",
             Fault::Drop { .. } => "drop",
             Fault::FreezeCounter { .. } => "freeze-counter",
+            Fault::JumpCounter { .. } => "jump-counter",
+            Fault::RawValue { .. } => "raw-value",
             Fault::CorruptCrc { .. } => "corrupt-crc",
             Fault::WrongDlc { .. } => "wrong-dlc",
             Fault::Delay { .. } => "delay",
