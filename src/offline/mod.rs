@@ -3,6 +3,7 @@
 //! the top of the layers, above `daemon/`, whose control loop it replays; nothing imports it.
 
 pub mod compare;
+pub mod fault_check;
 pub mod log_trace;
 pub mod plot;
 pub mod replay;

@@ -1,0 +1,538 @@
+//! One fault-injection run judged from its candump log (kernel receive timestamps): when the
+//! fault showed on the bus, when imcd's first safe command followed, which fault bits imcd
+//! reported, and whether re-engaging took a fresh request. `scripts/faults` runs one case per
+//! fault and builds RELIABILITY.md's table from these figures.
+//!
+//! The safe command is an ACTUATOR_CMD with ACTIVE = 0 and THROTTLE_PCT = 0 (the safety
+//! envelope's safe command; a brake may still be ramping down). Supervisor states come from
+//! IMCD_STATUS, which only imcd sends, so a foreign sender on ACTUATOR_CMD cannot fake them.
+
+use std::io::BufRead;
+
+use serde::Serialize;
+
+use crate::can::contract::{fault, message, signal, state};
+use crate::can::{Dbc, LogReader, MessageCodec};
+
+/// How the fault's onset is found in the log.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Onset {
+    /// The given time itself (faults outside the frames: signals, links, foreign frames).
+    Marker,
+    /// The first anomalous or missing frame of WHEEL_SPEEDS or VEHICLE_DYNAMICS at or after
+    /// the given time (less half a cycle): a bad CRC, length, range or counter, or a frame
+    /// missing for more than 1.5 cycles (the onset is then when it was due).
+    FirstAnomaly,
+}
+
+/// What to judge.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CaseSpec {
+    /// Where the fault begins (ns since the Unix epoch, the log's clock).
+    pub from_ns: u64,
+    /// How the onset is found from there.
+    pub onset: Onset,
+    /// When a fresh engage request was made after the fault cleared (None: none was).
+    pub engage_at_ns: Option<u64>,
+    /// How long after the fresh request imcd may take to report itself active again, ns.
+    pub reengage_within_ns: u64,
+}
+
+/// The figures of one run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct CaseResult {
+    /// imcd reported itself active in its last status before the onset.
+    pub engaged_before: bool,
+    /// The onset found, ns since the epoch.
+    pub onset_ns: Option<u64>,
+    /// The first safe ACTUATOR_CMD at or after the onset, ns since the epoch.
+    pub safe_ns: Option<u64>,
+    /// `safe_ns - onset_ns`, ms.
+    pub latency_ms: Option<f64>,
+    /// FAULT_BITS reported from the onset to the fresh request (or the log's end), OR-ed.
+    pub fault_bits: u16,
+    /// Their names.
+    pub fault_names: Vec<&'static str>,
+    /// imcd reported itself active after the onset and before any fresh request.
+    pub active_without_request: bool,
+    /// imcd reported itself active within the allowed time after the fresh request (None
+    /// when there was no request).
+    pub reengaged: Option<bool>,
+    /// The last ACTUATOR_CMD in the log, and whether it was the safe command.
+    pub last_cmd_ns: Option<u64>,
+    /// True when the log's last ACTUATOR_CMD is the safe command.
+    pub last_cmd_safe: bool,
+    /// BRAKE_PCT of the last ACTUATOR_CMD before the onset.
+    pub brake_at_onset_pct: f64,
+    /// The largest fall of BRAKE_PCT between consecutive ACTUATOR_CMD frames from the onset
+    /// on (a release ramp keeps it at the rate limit times the period).
+    pub max_brake_fall_pct: f64,
+    /// Frames in the log (all identifiers).
+    pub frames: u64,
+}
+
+/// Why a log could not be judged.
+#[derive(Debug, thiserror::Error)]
+pub enum FaultCheckError {
+    /// The log has a malformed line.
+    #[error("{path}: {what}")]
+    Log {
+        /// The log.
+        path: String,
+        /// What is wrong.
+        what: String,
+    },
+    /// The DBC lacks a message or signal the check reads.
+    #[error("the DBC has no {0}")]
+    Dbc(String),
+}
+
+struct Msg<'a> {
+    codec: &'a MessageCodec,
+    vals: Vec<f64>,
+}
+
+impl<'a> Msg<'a> {
+    fn new(dbc: &'a Dbc, name: &str) -> Result<Self, FaultCheckError> {
+        let codec = dbc
+            .message(name)
+            .ok_or_else(|| FaultCheckError::Dbc(format!("message {name}")))?;
+        Ok(Msg {
+            codec,
+            vals: vec![0.0; codec.signals().len()],
+        })
+    }
+    fn idx(&self, name: &str) -> Result<usize, FaultCheckError> {
+        self.codec
+            .signal_index(name)
+            .ok_or_else(|| FaultCheckError::Dbc(format!("signal {}.{name}", self.codec.name())))
+    }
+    fn is(&self, id: u32, ext: bool) -> bool {
+        self.codec.id() == id && self.codec.is_extended() == ext
+    }
+}
+
+/// Per-stream watch for the first anomaly.
+struct Watch {
+    cycle_ns: u64,
+    last_ns: Option<u64>,
+    last_counter: Option<u8>,
+    modulus: u16,
+}
+
+impl Watch {
+    /// The onset this frame reveals (a gap before it, or the frame itself being bad).
+    fn frame(&mut self, t_ns: u64, bad: bool, counter: Option<u8>, start_ns: u64) -> Option<u64> {
+        let mut hit = None;
+        if let Some(last) = self.last_ns {
+            if t_ns.saturating_sub(last) * 2 > self.cycle_ns * 3 && last + self.cycle_ns >= start_ns
+            {
+                hit = Some(last + self.cycle_ns);
+            }
+        }
+        let counter_bad = match (self.last_counter, counter) {
+            (Some(a), Some(b)) if self.modulus > 0 => {
+                (u16::from(a) + 1) % self.modulus != u16::from(b)
+            }
+            _ => false,
+        };
+        if hit.is_none() && t_ns >= start_ns && (bad || counter_bad) {
+            hit = Some(t_ns);
+        }
+        self.last_ns = Some(t_ns);
+        if !bad {
+            self.last_counter = counter;
+        }
+        hit
+    }
+    /// The onset of a stream that stopped for good before `end_ns`.
+    fn silent_until(&self, end_ns: u64, start_ns: u64) -> Option<u64> {
+        let last = self.last_ns?;
+        (end_ns.saturating_sub(last) * 2 > self.cycle_ns * 3 && last + self.cycle_ns >= start_ns)
+            .then_some(last + self.cycle_ns)
+    }
+}
+
+/// Judges one run's log (see the module documentation).
+pub fn check_log(
+    log: impl BufRead,
+    path: &str,
+    dbc: &Dbc,
+    spec: &CaseSpec,
+) -> Result<CaseResult, FaultCheckError> {
+    let mut records = Vec::new();
+    for rec in LogReader::new(log) {
+        records.push(rec.map_err(|e| FaultCheckError::Log {
+            path: path.to_string(),
+            what: e.to_string(),
+        })?);
+    }
+    let mut act = Msg::new(dbc, message::ACTUATOR_CMD)?;
+    let mut st = Msg::new(dbc, message::IMCD_STATUS)?;
+    let (i_active, i_thr, i_brk) = (
+        act.idx(signal::ACTIVE)?,
+        act.idx(signal::THROTTLE_PCT)?,
+        act.idx(signal::BRAKE_PCT)?,
+    );
+    let (i_state, i_bits) = (st.idx(signal::STATE)?, st.idx(signal::FAULT_BITS)?);
+    let mut r = CaseResult {
+        frames: records.len() as u64,
+        ..CaseResult::default()
+    };
+    r.onset_ns = match spec.onset {
+        Onset::Marker => Some(spec.from_ns),
+        Onset::FirstAnomaly => first_anomaly(&records, dbc, spec.from_ns)?,
+    };
+    let onset = r.onset_ns.unwrap_or(u64::MAX);
+    let engage_at = spec.engage_at_ns.unwrap_or(u64::MAX);
+    let mut last_state: Option<u8> = None;
+    let mut last_brake: Option<f64> = None;
+    let mut before_seen = false;
+    for rec in records.iter().filter(|r| !r.error_frame) {
+        let t = rec.t_ns;
+        let after = t >= onset;
+        if after && !before_seen {
+            before_seen = true;
+            r.engaged_before = last_state == Some(state::ACTIVE);
+            r.brake_at_onset_pct = last_brake.unwrap_or(0.0);
+        }
+        let (id, ext) = (rec.frame.id(), rec.frame.is_extended());
+        if act.is(id, ext) {
+            if act.codec.decode(&rec.frame, &mut act.vals).is_err() {
+                continue;
+            }
+            let v = &act.vals;
+            let safe = v[i_active] < 0.5 && v[i_thr] == 0.0;
+            if after {
+                if r.safe_ns.is_none() && safe {
+                    r.safe_ns = Some(t);
+                }
+                if let Some(b) = last_brake {
+                    r.max_brake_fall_pct = r.max_brake_fall_pct.max(b - v[i_brk]);
+                }
+            }
+            last_brake = Some(v[i_brk]);
+            r.last_cmd_ns = Some(t);
+            r.last_cmd_safe = safe;
+        } else if st.is(id, ext) {
+            if st.codec.decode(&rec.frame, &mut st.vals).is_err() {
+                continue;
+            }
+            let code = st.vals[i_state] as u8;
+            if after && t < engage_at {
+                r.fault_bits |= st.vals[i_bits] as u16;
+                if code == state::ACTIVE && r.safe_ns.is_some() {
+                    r.active_without_request = true;
+                }
+            }
+            if t >= engage_at && t <= engage_at.saturating_add(spec.reengage_within_ns) {
+                r.reengaged = Some(r.reengaged.unwrap_or(false) || code == state::ACTIVE);
+            }
+            last_state = Some(code);
+        }
+    }
+    if !before_seen {
+        r.engaged_before = last_state == Some(state::ACTIVE);
+        r.brake_at_onset_pct = last_brake.unwrap_or(0.0);
+    }
+    if spec.engage_at_ns.is_some() && r.reengaged.is_none() {
+        r.reengaged = Some(false);
+    }
+    if let (Some(o), Some(s)) = (r.onset_ns, r.safe_ns) {
+        r.latency_ms = Some(s.saturating_sub(o) as f64 * 1e-6);
+    }
+    r.fault_names = fault_names(r.fault_bits);
+    Ok(r)
+}
+
+/// The first anomalous or missing WHEEL_SPEEDS / VEHICLE_DYNAMICS frame at or after
+/// `from_ns` less half a cycle (see [`Onset::FirstAnomaly`]).
+fn first_anomaly(
+    records: &[crate::can::LogRecord],
+    dbc: &Dbc,
+    from_ns: u64,
+) -> Result<Option<u64>, FaultCheckError> {
+    let mut inputs = [
+        Msg::new(dbc, message::WHEEL_SPEEDS)?,
+        Msg::new(dbc, message::VEHICLE_DYNAMICS)?,
+    ];
+    let mut watches = inputs.each_ref().map(|m| Watch {
+        cycle_ns: u64::from(m.codec.cycle_time_ms().unwrap_or(10)) * 1_000_000,
+        last_ns: None,
+        last_counter: None,
+        modulus: m.codec.counter_modulus().unwrap_or(0),
+    });
+    let start_ns = from_ns.saturating_sub(watches[0].cycle_ns.min(watches[1].cycle_ns) / 2);
+    let mut onset: Option<u64> = None;
+    let mut end_ns = 0;
+    for rec in records.iter().filter(|r| !r.error_frame) {
+        end_ns = end_ns.max(rec.t_ns);
+        let (id, ext) = (rec.frame.id(), rec.frame.is_extended());
+        for (m, w) in inputs.iter_mut().zip(watches.iter_mut()) {
+            if m.is(id, ext) {
+                let out = m.codec.decode(&rec.frame, &mut m.vals);
+                let bad = !matches!(&out, Ok(i) if i.out_of_range.is_none());
+                let counter = out.as_ref().ok().and_then(|i| i.counter);
+                if let Some(o) = w.frame(rec.t_ns, bad, counter, start_ns) {
+                    onset = Some(onset.map_or(o, |x| x.min(o)));
+                }
+            }
+        }
+    }
+    // A stream that stopped for good shows no gap closed by a later frame.
+    let silent = watches
+        .iter()
+        .filter_map(|w| w.silent_until(end_ns, start_ns))
+        .min();
+    Ok(match (onset, silent) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    })
+}
+
+/// The names of the bits set in `bits`, in bit order.
+pub fn fault_names(bits: u16) -> Vec<&'static str> {
+    (0..fault::NAMES.len())
+        .filter(|&b| bits & (1 << b) != 0)
+        .map(|b| fault::NAMES[b])
+        .collect()
+}
+
+/// The log time of the emulator's start: its first WHEEL_SPEEDS frame (it sends from t = 0).
+pub fn plant_start_ns(log: impl BufRead, dbc: &Dbc) -> Option<u64> {
+    let ws = dbc.message(message::WHEEL_SPEEDS)?;
+    LogReader::new(log)
+        .filter_map(Result::ok)
+        .find(|r| !r.error_frame && r.frame.id() == ws.id())
+        .map(|r| r.t_ns)
+}
+
+/// The first time after `after_ns` at which the emulator's `--log-csv` shows its actuator
+/// released (column `released` = 1), given the emulator's start `t0_ns` on the log's clock.
+pub fn first_release_ns(csv: impl BufRead, t0_ns: u64, after_ns: u64) -> Option<u64> {
+    let mut lines = csv.lines().map_while(Result::ok);
+    let header = lines.next()?;
+    let cols: Vec<&str> = header.split(',').collect();
+    let (it, ir) = (
+        cols.iter().position(|c| *c == "t_s")?,
+        cols.iter().position(|c| *c == "released")?,
+    );
+    lines.find_map(|l| {
+        let f: Vec<&str> = l.split(',').collect();
+        let t_s: f64 = f.get(it)?.parse().ok()?;
+        let t = t0_ns + (t_s * 1e9).round() as u64;
+        (t > after_ns && *f.get(ir)? == "1").then_some(t)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::can::LogWriter;
+
+    const MS: u64 = 1_000_000;
+    /// The synthetic runs start at this epoch time.
+    const T0: u64 = 1_700_000_000_000_000_000;
+
+    fn dbc() -> Dbc {
+        Dbc::from_file(concat!(env!("CARGO_MANIFEST_DIR"), "/dbc/imcd.dbc")).unwrap()
+    }
+
+    /// A synthetic run: what each stream does at time `t` (ms from T0), 0..`end_ms`.
+    struct Run {
+        end_ms: u64,
+        /// Inputs: `None` = not sent, `Some(bad_crc)`.
+        vd: fn(u64) -> Option<bool>,
+        /// ACTUATOR_CMD (active, throttle, brake).
+        act: fn(u64) -> (bool, f64, f64),
+        /// IMCD_STATUS (state, bits), every 100 ms.
+        status: fn(u64) -> (u8, u16),
+    }
+
+    fn log(run: &Run) -> Vec<u8> {
+        let dbc = dbc();
+        let mut w = LogWriter::new(Vec::new());
+        let (ws, vd, act, st) = (
+            dbc.message("WHEEL_SPEEDS").unwrap(),
+            dbc.message("VEHICLE_DYNAMICS").unwrap(),
+            dbc.message("ACTUATOR_CMD").unwrap(),
+            dbc.message("IMCD_STATUS").unwrap(),
+        );
+        let (mut cw, mut cv, mut ca, mut cs) = (0u8, 0u8, 0u8, 0u8);
+        for t in (0..run.end_ms).step_by(10) {
+            let at = T0 + t * MS;
+            let speeds: Vec<(&str, f64)> = signal::WHEEL_SPEED.iter().map(|s| (*s, 20.0)).collect();
+            w.write_frame(at, "vcan0", &ws.encode_named(&speeds, cw).unwrap())
+                .unwrap();
+            cw = (cw + 1) % 16;
+            if let Some(bad) = (run.vd)(t) {
+                let mut f = vd
+                    .encode_named(
+                        &[
+                            ("BRAKE_PRESSED", 0.0),
+                            ("VEHICLE_SPEED", 20.0),
+                            ("SLIP_RATIO", 0.0),
+                            ("LONG_ACCEL", 0.0),
+                        ],
+                        cv,
+                    )
+                    .unwrap();
+                if bad {
+                    f.data_mut()[0] ^= 0xFF;
+                }
+                w.write_frame(at + 100_000, "vcan0", &f).unwrap();
+                cv = (cv + 1) % 16;
+            }
+            let (a, thr, brk) = (run.act)(t);
+            let f = act
+                .encode_named(
+                    &[
+                        ("ACTIVE", f64::from(u8::from(a))),
+                        ("THROTTLE_PCT", thr),
+                        ("BRAKE_PCT", brk),
+                    ],
+                    ca,
+                )
+                .unwrap();
+            w.write_frame(at + 500_000, "vcan0", &f).unwrap();
+            ca = (ca + 1) % 16;
+            if t % 100 == 0 {
+                let (code, bits) = (run.status)(t);
+                let f = st
+                    .encode_named(
+                        &[
+                            ("STATE", f64::from(code)),
+                            ("FAULT_BITS", f64::from(bits)),
+                            ("LOOP_OVERRUNS", 0.0),
+                            ("SPEED_ERROR", 0.0),
+                            ("LOOP_LATENESS_US", 0.0),
+                            ("TRACTION_REDUCTION_PCT", 0.0),
+                        ],
+                        cs,
+                    )
+                    .unwrap();
+                w.write_frame(at + 600_000, "vcan0", &f).unwrap();
+                cs = (cs + 1) % 16;
+            }
+        }
+        w.into_inner()
+    }
+
+    fn check(run: &Run, onset: Onset, from_ms: u64, engage_ms: Option<u64>) -> CaseResult {
+        let spec = CaseSpec {
+            from_ns: T0 + from_ms * MS,
+            onset,
+            engage_at_ns: engage_ms.map(|e| T0 + e * MS),
+            reengage_within_ns: 1000 * MS,
+        };
+        check_log(&log(run)[..], "test", &dbc(), &spec).unwrap()
+    }
+
+    /// imcd's command: 5 % throttle while active, the safe command otherwise.
+    fn engaged(active: bool) -> (bool, f64, f64) {
+        (active, if active { 5.0 } else { 0.0 }, 0.0)
+    }
+
+    /// Engaged; VEHICLE_DYNAMICS stops at 5 s; safe from 5.08 s; fault status from 5.1 s;
+    /// a fresh engage at 8 s is honoured at 8.1 s.
+    fn stop_run() -> Run {
+        Run {
+            end_ms: 10_000,
+            vd: |t| (!(5000..6000).contains(&t)).then_some(false),
+            act: |t| engaged((1000..5080).contains(&t) || t >= 8100),
+            status: |t| match t {
+                0..=999 => (state::STANDBY, 0),
+                1000..=5099 => (state::ACTIVE, 0),
+                5100..=8099 => (state::FAULT, fault::STALE_INPUT),
+                _ => (state::ACTIVE, 0),
+            },
+        }
+    }
+
+    #[test]
+    fn a_missing_frame_is_the_onset_and_the_first_safe_command_ends_it() {
+        let r = check(&stop_run(), Onset::FirstAnomaly, 5000, Some(8000));
+        // The last VD frame went out at 4.9901 s; the missing one was due at 5.0001 s.
+        assert_eq!(r.onset_ns, Some(T0 + 5000 * MS + 100_000));
+        assert_eq!(r.safe_ns, Some(T0 + 5080 * MS + 500_000));
+        assert!((r.latency_ms.unwrap() - 80.4).abs() < 1e-9, "{r:?}");
+        assert!(r.engaged_before);
+        assert_eq!(r.fault_names, vec!["STALE_INPUT"]);
+        assert!(!r.active_without_request);
+        assert_eq!(r.reengaged, Some(true));
+    }
+
+    #[test]
+    fn a_bad_frame_is_the_onset() {
+        let run = Run {
+            vd: |t| Some((5000..5500).contains(&t)),
+            ..stop_run()
+        };
+        let r = check(&run, Onset::FirstAnomaly, 5000, Some(8000));
+        assert_eq!(r.onset_ns, Some(T0 + 5000 * MS + 100_000));
+        // Looking from later finds the first bad frame from there.
+        let r = check(&run, Onset::FirstAnomaly, 5200, Some(8000));
+        assert_eq!(r.onset_ns, Some(T0 + 5200 * MS + 100_000));
+    }
+
+    #[test]
+    fn no_safe_command_no_latency_and_an_unasked_reengage_is_seen() {
+        let run = Run {
+            act: |_| engaged(true),
+            status: |t| match t {
+                5100..=5999 => (state::FAULT, fault::STALE_INPUT),
+                _ => (state::ACTIVE, 0),
+            },
+            ..stop_run()
+        };
+        let r = check(&run, Onset::FirstAnomaly, 5000, None);
+        assert_eq!((r.safe_ns, r.latency_ms), (None, None));
+        assert_eq!(r.reengaged, None);
+        // Safe for a moment, then active again with no request.
+        let run = Run {
+            act: |t| engaged(!(5080..5200).contains(&t)),
+            ..run
+        };
+        let r = check(&run, Onset::FirstAnomaly, 5000, Some(8000));
+        assert!(r.active_without_request);
+        assert!(!r.last_cmd_safe);
+    }
+
+    #[test]
+    fn a_marker_onset_measures_the_release_ramp_and_the_last_frame() {
+        // Braking 20 %; from 3 s the brake ramps down 2 % per frame, inactive.
+        let ramp = Run {
+            end_ms: 4000,
+            vd: |_| Some(false),
+            act: |t| match t {
+                0..=2999 => (true, 0.0, 20.0),
+                _ => (false, 0.0, (20.0 - 2.0 * ((t - 2990) / 10) as f64).max(0.0)),
+            },
+            status: |t| (if t < 3000 { state::ACTIVE } else { state::OFF }, 0),
+        };
+        let r = check(&ramp, Onset::Marker, 3000, None);
+        assert_eq!(r.onset_ns, Some(T0 + 3000 * MS));
+        assert_eq!(r.safe_ns, Some(T0 + 3000 * MS + 500_000));
+        assert!((r.brake_at_onset_pct - 20.0).abs() < 1e-9);
+        assert!((r.max_brake_fall_pct - 2.0).abs() < 1e-9, "{r:?}");
+        assert!(r.last_cmd_safe);
+        // A jump to no brake at once.
+        let jump = Run {
+            act: |t| if t < 3000 { (true, 0.0, 20.0) } else { (false, 0.0, 0.0) },
+            ..ramp
+        };
+        let r = check(&jump, Onset::Marker, 3000, None);
+        assert!((r.max_brake_fall_pct - 20.0).abs() < 1e-9, "{r:?}");
+    }
+
+    #[test]
+    fn release_times_come_from_the_emulator_csv() {
+        let csv = "t_s,u_cmd,released\n0.000,0,0\n1.000,0,0\n1.010,0,1\n1.020,0,1\n";
+        assert_eq!(
+            first_release_ns(csv.as_bytes(), T0, T0 + 500 * MS),
+            Some(T0 + 1010 * MS)
+        );
+        assert_eq!(first_release_ns(csv.as_bytes(), T0, T0 + 2000 * MS), None);
+        assert_eq!(first_release_ns("x,y\n".as_bytes(), T0, 0), None);
+    }
+}
