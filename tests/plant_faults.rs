@@ -279,7 +279,10 @@ fn jump_the_counter() {
     let mut jumps = 0;
     for (t, e) in &events {
         if (A..B).contains(t) {
-            assert!(matches!(e, RxEvent::CounterJump { .. } | RxEvent::Ok), "{e:?} at {t}");
+            assert!(
+                matches!(e, RxEvent::CounterJump { .. } | RxEvent::Ok),
+                "{e:?} at {t}"
+            );
             jumps += usize::from(*e != RxEvent::Ok);
         } else {
             assert_eq!(*e, RxEvent::Ok, "at {t}");
@@ -300,7 +303,9 @@ fn raw_fault(rel: &str, signal_name: &str, want: f64) {
     let vd = frames_of(&out, VD);
     assert_eq!(vd.len(), 1200);
     for e in &vd {
-        let info = m.decode(&e.frame, &mut v).expect("CRC and length stay valid");
+        let info = m
+            .decode(&e.frame, &mut v)
+            .expect("CRC and length stay valid");
         if inside(e) {
             assert_eq!(info.out_of_range, Some(i), "at {}", e.t_ns);
             assert!((v[i] - want).abs() < 1e-9, "{} at {}", v[i], e.t_ns);
@@ -328,16 +333,30 @@ fn raw_value_negative_slip() {
 fn raw_value_faults_name_a_real_signal_and_a_raw_that_fits() {
     let base = std::fs::read_to_string(root().join("scenarios/faults/raw-slip.toml")).unwrap();
     for (from, to, what) in [
-        ("signal = \"SLIP_RATIO\"", "signal = \"SLIP\"", "has no signal \"SLIP\""),
-        ("raw = -2048", "raw = -2049", "does not fit SLIP_RATIO's 12-bit field"),
-        ("signal = \"SLIP_RATIO\"", "signal = \"CRC\"", "is the counter or CRC"),
+        (
+            "signal = \"SLIP_RATIO\"",
+            "signal = \"SLIP\"",
+            "has no signal \"SLIP\"",
+        ),
+        (
+            "raw = -2048",
+            "raw = -2049",
+            "does not fit SLIP_RATIO's 12-bit field",
+        ),
+        (
+            "signal = \"SLIP_RATIO\"",
+            "signal = \"CRC\"",
+            "is the counter or CRC",
+        ),
     ] {
         let s = scenario(&base.replace(from, to));
         let e = PlantNode::new(&s, &dbc()).unwrap_err().to_string();
         assert!(e.contains(what), "{e}");
     }
     let all = base.replace("message = \"VEHICLE_DYNAMICS\"", "message = \"all\"");
-    let e = imcd::plant::Scenario::parse(&all, "t").unwrap_err().to_string();
+    let e = imcd::plant::Scenario::parse(&all, "t")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("fault[1].message"), "{e}");
     let jump = std::fs::read_to_string(root().join("scenarios/faults/jump-counter.toml")).unwrap();
     let e = imcd::plant::Scenario::parse(&jump.replace("step = 3", "step = 1"), "t")

@@ -298,13 +298,20 @@ pub fn fault_names(bits: u16) -> Vec<&'static str> {
         .collect()
 }
 
-/// The log time of the emulator's start: its first WHEEL_SPEEDS frame (it sends from t = 0).
+/// The log time of the emulator's start (its t = 0): it sends WHEEL_SPEEDS every cycle from
+/// t = 0 on absolute deadlines, so frame k is due at t0 + k cycles and is logged at or after
+/// that; t0 is the earliest `t_k - k cycles` over the first 100 frames (a late first frame,
+/// as a process's first send often is, does not shift it).
 pub fn plant_start_ns(log: impl BufRead, dbc: &Dbc) -> Option<u64> {
     let ws = dbc.message(message::WHEEL_SPEEDS)?;
+    let cycle_ns = u64::from(ws.cycle_time_ms()?) * 1_000_000;
     LogReader::new(log)
         .filter_map(Result::ok)
-        .find(|r| !r.error_frame && r.frame.id() == ws.id())
-        .map(|r| r.t_ns)
+        .filter(|r| !r.error_frame && r.frame.id() == ws.id())
+        .take(100)
+        .enumerate()
+        .map(|(k, r)| r.t_ns.saturating_sub(k as u64 * cycle_ns))
+        .min()
 }
 
 /// The first time after `after_ns` at which the emulator's `--log-csv` shows its actuator
@@ -518,11 +525,29 @@ mod tests {
         assert!(r.last_cmd_safe);
         // A jump to no brake at once.
         let jump = Run {
-            act: |t| if t < 3000 { (true, 0.0, 20.0) } else { (false, 0.0, 0.0) },
+            act: |t| {
+                if t < 3000 {
+                    (true, 0.0, 20.0)
+                } else {
+                    (false, 0.0, 0.0)
+                }
+            },
             ..ramp
         };
         let r = check(&jump, Onset::Marker, 3000, None);
         assert!((r.max_brake_fall_pct - 20.0).abs() < 1e-9, "{r:?}");
+    }
+
+    #[test]
+    fn the_emulator_start_ignores_a_late_first_frame() {
+        let mut text = log(&stop_run());
+        // Delay the first WHEEL_SPEEDS frame by 40 ms: t0 stays where the schedule says.
+        let first = String::from_utf8(text.clone()).unwrap();
+        let line = first.lines().next().unwrap().to_string();
+        let late = line.replacen("(1700000000.000000)", "(1700000000.040000)", 1);
+        assert_ne!(late, line);
+        text.splice(0..line.len(), late.bytes());
+        assert_eq!(plant_start_ns(&text[..], &dbc()), Some(T0));
     }
 
     #[test]
@@ -534,5 +559,246 @@ mod tests {
         );
         assert_eq!(first_release_ns(csv.as_bytes(), T0, T0 + 2000 * MS), None);
         assert_eq!(first_release_ns("x,y\n".as_bytes(), T0, 0), None);
+    }
+}
+
+/// What a case must show to pass.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Expect {
+    /// The safe command within this long of the onset, ms.
+    pub bound_ms: f64,
+    /// At least one of these fault bits reported (empty: any, or none).
+    pub bits_any: u16,
+    /// A fresh engage request was made: imcd must stay out of Active before it, and be
+    /// Active again after it.
+    pub fresh_engage: bool,
+    /// Braking at the onset, the brake must fall by at most this much per frame (a release
+    /// ramp), and the last frame must be the safe command.
+    pub ramp_max_fall_pct: Option<f64>,
+    /// The fault may also be ridden out: no safe command, no fault bit and imcd active
+    /// throughout passes too (isolated losses, error-passive, foreign traffic).
+    pub tolerate: bool,
+}
+
+/// True when imcd rode the fault out: never safe, no fault bit, active before and after.
+pub fn tolerated(r: &CaseResult) -> bool {
+    r.safe_ns.is_none() && r.fault_bits == 0 && r.engaged_before && !r.last_cmd_safe
+}
+
+/// The verdict on one case: `Ok(())` or the reasons it failed, in words.
+pub fn verdict(r: &CaseResult, measured_ms: Option<f64>, e: &Expect) -> Result<(), Vec<String>> {
+    let mut why = Vec::new();
+    if !r.engaged_before {
+        why.push("imcd was not active before the fault".to_string());
+    }
+    if r.onset_ns.is_none() {
+        why.push("the fault did not show in the log".into());
+    }
+    if e.tolerate && tolerated(r) {
+        return if why.is_empty() { Ok(()) } else { Err(why) };
+    }
+    match measured_ms {
+        None => why.push("no safe command after the fault".into()),
+        Some(m) if m > e.bound_ms => why.push(format!("{m:.1} ms > bound {:.1} ms", e.bound_ms)),
+        Some(_) => {}
+    }
+    if e.bits_any != 0 && r.fault_bits & e.bits_any == 0 {
+        why.push(format!(
+            "none of the fault bits {} reported",
+            fault_names(e.bits_any).join("|")
+        ));
+    }
+    if e.fresh_engage {
+        if r.active_without_request {
+            why.push("active again without a fresh request".into());
+        }
+        if r.reengaged != Some(true) {
+            why.push("did not re-engage on a fresh request".into());
+        }
+    }
+    if let Some(max) = e.ramp_max_fall_pct {
+        if r.brake_at_onset_pct <= 0.0 {
+            why.push("not braking when the fault began".into());
+        }
+        if r.max_brake_fall_pct > max + 1e-6 {
+            why.push(format!(
+                "brake fell {:.2} % in one frame (ramp allows {max:.2} %)",
+                r.max_brake_fall_pct
+            ));
+        }
+        if !r.last_cmd_safe {
+            why.push("the last frame was not the safe command".into());
+        }
+    }
+    if why.is_empty() {
+        Ok(())
+    } else {
+        Err(why)
+    }
+}
+
+/// The re-engage column: how imcd behaved after the fault.
+pub fn reengage_word(r: &CaseResult, fresh_engage: bool) -> &'static str {
+    match (fresh_engage, r.active_without_request, r.reengaged) {
+        (_, true, _) => "re-engaged by itself",
+        (false, false, _) => "n/a",
+        (true, false, Some(true)) => "fresh request needed",
+        (true, false, _) => "refused the request",
+    }
+}
+
+/// Bits by name (`STALE_INPUT`, ...), `|`- or `,`-separated.
+pub fn parse_fault_bits(s: &str) -> Result<u16, String> {
+    let mut bits = 0;
+    for name in s.split(['|', ',']).map(str::trim).filter(|n| !n.is_empty()) {
+        let b = fault::NAMES
+            .iter()
+            .position(|n| *n == name)
+            .ok_or_else(|| {
+                format!(
+                    "unknown fault bit {name:?}; known: {}",
+                    fault::NAMES.join(", ")
+                )
+            })?;
+        bits |= 1 << b;
+    }
+    Ok(bits)
+}
+
+#[cfg(test)]
+mod verdict_tests {
+    use super::*;
+
+    fn good() -> CaseResult {
+        CaseResult {
+            engaged_before: true,
+            onset_ns: Some(1),
+            safe_ns: Some(2),
+            latency_ms: Some(40.0),
+            fault_bits: fault::STALE_INPUT,
+            reengaged: Some(true),
+            last_cmd_safe: true,
+            brake_at_onset_pct: 10.0,
+            max_brake_fall_pct: 2.0,
+            ..CaseResult::default()
+        }
+    }
+
+    #[test]
+    fn each_failure_is_named() {
+        let e = Expect {
+            bound_ms: 80.0,
+            bits_any: fault::STALE_INPUT,
+            fresh_engage: true,
+            ramp_max_fall_pct: Some(2.0),
+            tolerate: false,
+        };
+        assert_eq!(verdict(&good(), Some(40.0), &e), Ok(()));
+        // Riding a fault out passes only where that is allowed.
+        let rode = CaseResult {
+            safe_ns: None,
+            latency_ms: None,
+            fault_bits: 0,
+            last_cmd_safe: false,
+            ..good()
+        };
+        let plain = Expect {
+            bound_ms: 80.0,
+            ..Expect::default()
+        };
+        assert!(verdict(&rode, None, &plain).is_err());
+        let tol = Expect {
+            tolerate: true,
+            ..plain.clone()
+        };
+        assert_eq!(verdict(&rode, None, &tol), Ok(()));
+        let flagged = CaseResult {
+            fault_bits: fault::LOOP_OVERRUN,
+            ..rode.clone()
+        };
+        assert!(verdict(&flagged, None, &tol).is_err());
+        let fails = |r: CaseResult, m: Option<f64>, what: &str| {
+            let w = verdict(&r, m, &e).unwrap_err().join("; ");
+            assert!(w.contains(what), "{w}");
+        };
+        fails(good(), Some(80.5), "> bound 80.0 ms");
+        fails(good(), None, "no safe command");
+        fails(
+            CaseResult {
+                engaged_before: false,
+                ..good()
+            },
+            Some(1.0),
+            "not active before",
+        );
+        fails(
+            CaseResult {
+                fault_bits: fault::CRC,
+                ..good()
+            },
+            Some(1.0),
+            "STALE_INPUT",
+        );
+        fails(
+            CaseResult {
+                active_without_request: true,
+                ..good()
+            },
+            Some(1.0),
+            "without a fresh",
+        );
+        fails(
+            CaseResult {
+                reengaged: Some(false),
+                ..good()
+            },
+            Some(1.0),
+            "did not re-engage",
+        );
+        fails(
+            CaseResult {
+                max_brake_fall_pct: 10.0,
+                ..good()
+            },
+            Some(1.0),
+            "brake fell 10.00",
+        );
+        fails(
+            CaseResult {
+                last_cmd_safe: false,
+                ..good()
+            },
+            Some(1.0),
+            "last frame",
+        );
+        fails(
+            CaseResult {
+                brake_at_onset_pct: 0.0,
+                ..good()
+            },
+            Some(1.0),
+            "not braking",
+        );
+    }
+
+    #[test]
+    fn words_and_bit_names() {
+        assert_eq!(reengage_word(&good(), true), "fresh request needed");
+        assert_eq!(reengage_word(&good(), false), "n/a");
+        let auto = CaseResult {
+            active_without_request: true,
+            ..good()
+        };
+        assert_eq!(reengage_word(&auto, true), "re-engaged by itself");
+        let refused = CaseResult {
+            reengaged: Some(false),
+            ..good()
+        };
+        assert_eq!(reengage_word(&refused, true), "refused the request");
+        assert_eq!(parse_fault_bits("STALE_INPUT|CRC"), Ok(3));
+        assert_eq!(parse_fault_bits(""), Ok(0));
+        assert!(parse_fault_bits("STALE")
+            .unwrap_err()
+            .contains("unknown fault bit"));
     }
 }

@@ -419,7 +419,10 @@ mod tests {
             raw: 0xFFFF,
         };
         let f = Faults::new(&[r], 1);
-        assert_eq!(f.raw_value(1, 1_000_000_000), Some(("VEHICLE_SPEED", 0xFFFF)));
+        assert_eq!(
+            f.raw_value(1, 1_000_000_000),
+            Some(("VEHICLE_SPEED", 0xFFFF))
+        );
         assert_eq!(f.raw_value(1, 1_500_000_000), None);
         assert_eq!(f.raw_value(0, 1_200_000_000), None);
     }

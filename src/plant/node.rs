@@ -160,10 +160,11 @@ fn check_raw_value(f: &super::scenario::Fault, msgs: &[OutMessage; 3]) -> Result
         name: "fault.signal",
         reason,
     };
-    let i = m
-        .codec()
-        .signal_index(signal)
-        .ok_or_else(|| bad(format!("raw-value fault: {message} has no signal {signal:?}")))?;
+    let i = m.codec().signal_index(signal).ok_or_else(|| {
+        bad(format!(
+            "raw-value fault: {message} has no signal {signal:?}"
+        ))
+    })?;
     let s = &m.codec().signals()[i];
     if s.role() != crate::can::SignalRole::Data {
         return Err(bad(format!(

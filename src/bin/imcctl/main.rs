@@ -7,6 +7,7 @@ mod args;
 mod compare;
 mod decode;
 mod design;
+mod fault_check;
 mod fig42;
 mod plot;
 mod replay;
@@ -42,6 +43,8 @@ enum Command {
     Compare(compare::Args),
     /// Print a candump log's frames decoded through a DBC, as CSV on stdout.
     Decode(decode::Args),
+    /// Judge one fault-injection run from its candump log (a row of RELIABILITY.md's table).
+    FaultCheck(fault_check::Args),
 }
 
 fn main() {
@@ -61,6 +64,7 @@ fn main() {
         Command::Summary(a) => summary::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Decode(a) => decode::run(a).map(|()| 0),
+        Command::FaultCheck(a) => fault_check::run(a),
     };
     match result {
         Ok(code) => std::process::exit(code),
