@@ -195,3 +195,81 @@ fn fig42_is_one_command() {
     );
     assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
 }
+
+/// `imcctl fault-check` on two runs recorded by `scripts/faults --quick` in the VM: all inputs
+/// stopped at 3 s (timer trigger: safe 45.2 ms after the first missing frame), and
+/// VEHICLE_DYNAMICS stopped while WHEEL_SPEEDS continued (frame trigger: no safe command until
+/// the frames came back, 1000.1 ms).
+#[test]
+fn fault_check_judges_recorded_fault_runs() {
+    let logs = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/logs/");
+    let dbc = concat!(env!("CARGO_MANIFEST_DIR"), "/dbc/imcd.dbc");
+    let common = [
+        "--dbc",
+        dbc,
+        "--from-plant",
+        "3.0",
+        "--engage-plant",
+        "6.5",
+        "--bound-ms",
+        "80",
+        "--expect-bits",
+        "STALE_INPUT",
+    ];
+    let run = |log: &str, name: &str, mode: &str| {
+        let path = format!("{logs}{log}");
+        let mut args = vec!["fault-check", path.as_str(), "--name", name, "--mode", mode];
+        args.extend(common);
+        imcctl(&args)
+    };
+    let out = run("fault-stop-all-timer.log", "stop-all", "timer");
+    assert_eq!(out.status.code(), Some(0), "{out:?}");
+    assert_eq!(
+        String::from_utf8_lossy(&out.stdout).trim(),
+        "| stop-all | timer | 80 | 45.2 | STALE_INPUT | fresh request needed | PASS |  |"
+    );
+    let out = run("fault-stop-vd-frame.log", "stop-vehicle-dynamics", "frame");
+    assert_eq!(out.status.code(), Some(3), "{out:?}");
+    let row = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        row.contains("| 1000.1 |") && row.contains("| FAIL | 1000.1 ms > bound 80.0 ms"),
+        "{row}"
+    );
+}
+
+#[test]
+fn fault_check_refuses_bad_arguments_in_one_line() {
+    let log = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/logs/fault-stop-all-timer.log"
+    );
+    for (extra, what) in [
+        (vec!["--from", "1.x"], "not a time in seconds"),
+        (vec!["--from", "1", "--onset", "later"], "--onset \"later\""),
+        (
+            vec!["--from", "1", "--expect-bits", "STALE"],
+            "unknown fault bit",
+        ),
+        (vec![], "give --from or --from-plant"),
+    ] {
+        let mut args = vec!["fault-check", log, "--bound-ms", "80"];
+        args.extend(extra);
+        let out = imcctl(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.contains(what) && err.lines().count() == 1,
+            "{args:?}: {err}"
+        );
+    }
+    let out = imcctl(&[
+        "fault-check",
+        "/no/such.log",
+        "--bound-ms",
+        "80",
+        "--from",
+        "1",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("opening /no/such.log"));
+}
