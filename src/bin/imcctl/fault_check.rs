@@ -38,9 +38,13 @@ pub struct Args {
     /// Where the fault begins, s from the emulator's start.
     #[arg(long)]
     from_plant: Option<f64>,
-    /// "anomaly": the first bad or missing input frame from there; "marker": that time.
+    /// "anomaly": the first bad or missing input frame from there; "marker": that time;
+    /// "trip": where imcd's receive rule (with --stale-periods) first judges an input invalid.
     #[arg(long, default_value = "anomaly")]
     onset: String,
+    /// bus.stale_periods, for --onset trip.
+    #[arg(long, default_value_t = 5)]
+    stale_periods: u32,
     /// The fresh engage request after the fault, s since the epoch.
     #[arg(long, conflicts_with = "engage_plant")]
     engage: Option<String>,
@@ -50,6 +54,10 @@ pub struct Args {
     /// imcd must report itself active within this long after the fresh request, ms.
     #[arg(long, default_value_t = 1500.0)]
     reengage_within_ms: f64,
+    /// Judge only frames up to this time, s from the emulator's start (its end: imcd's
+    /// shutdown safe command comes after it); default the whole log.
+    #[arg(long)]
+    until_plant: Option<f64>,
     /// The bound on onset -> safe command, ms.
     #[arg(long)]
     bound_ms: f64,
@@ -102,7 +110,10 @@ pub fn run(a: Args) -> anyhow::Result<i32> {
     let onset = match a.onset.as_str() {
         "anomaly" => Onset::FirstAnomaly,
         "marker" => Onset::Marker,
-        o => bail!("--onset {o:?}: expected \"anomaly\" or \"marker\""),
+        "trip" => Onset::Trip {
+            stale_periods: a.stale_periods,
+        },
+        o => bail!("--onset {o:?}: expected \"anomaly\", \"marker\" or \"trip\""),
     };
     if !(a.bound_ms.is_finite() && a.bound_ms > 0.0) {
         bail!(
@@ -135,11 +146,16 @@ pub fn run(a: Args) -> anyhow::Result<i32> {
         (None, Some(s)) => Some(rel(s, t0()?)?),
         (None, None) => None,
     };
+    let until_ns = match a.until_plant {
+        Some(s) => rel(s, t0()?)?,
+        None => u64::MAX,
+    };
     let spec = CaseSpec {
         from_ns,
         onset,
         engage_at_ns,
         reengage_within_ns: (a.reengage_within_ms.max(0.0) * 1e6) as u64,
+        until_ns,
     };
     let r = check_log(open(&a.log)?, &a.log.display().to_string(), &dbc, &spec)?;
     let measured_ms = match &a.release_csv {
