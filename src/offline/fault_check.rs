@@ -56,7 +56,8 @@ pub struct CaseResult {
     pub engaged_before: bool,
     /// The onset found, ns since the epoch.
     pub onset_ns: Option<u64>,
-    /// The first safe ACTUATOR_CMD at or after the onset, ns since the epoch.
+    /// The first safe ACTUATOR_CMD at or after the onset (and before the fresh request), ns
+    /// since the epoch.
     pub safe_ns: Option<u64>,
     /// `safe_ns - onset_ns`, ms.
     pub latency_ms: Option<f64>,
@@ -219,7 +220,8 @@ pub fn check_log(
             let v = &act.vals;
             let safe = v[i_active] < 0.5 && v[i_thr] == 0.0;
             if after {
-                if r.safe_ns.is_none() && safe {
+                // A safe command after the fresh request is not the fault's doing.
+                if r.safe_ns.is_none() && safe && t < engage_at {
                     r.safe_ns = Some(t);
                 }
                 if let Some(b) = last_brake {
