@@ -54,6 +54,8 @@ pub struct CaseSpec {
 pub struct CaseResult {
     /// imcd reported itself active in its last status before the onset.
     pub engaged_before: bool,
+    /// The state of that last status (None: no status before the onset).
+    pub state_before: Option<u8>,
     /// The onset found, ns since the epoch.
     pub onset_ns: Option<u64>,
     /// The first safe ACTUATOR_CMD at or after the onset (and before the fresh request), ns
@@ -209,6 +211,7 @@ pub fn check_log(
         let after = t >= onset;
         if after && !before_seen {
             before_seen = true;
+            r.state_before = last_state;
             r.engaged_before = last_state == Some(state::ACTIVE);
             r.brake_at_onset_pct = last_brake.unwrap_or(0.0);
         }
@@ -249,6 +252,7 @@ pub fn check_log(
         }
     }
     if !before_seen {
+        r.state_before = last_state;
         r.engaged_before = last_state == Some(state::ACTIVE);
         r.brake_at_onset_pct = last_brake.unwrap_or(0.0);
     }
@@ -688,7 +692,15 @@ pub fn tolerated(r: &CaseResult) -> bool {
 pub fn verdict(r: &CaseResult, measured_ms: Option<f64>, e: &Expect) -> Result<(), Vec<String>> {
     let mut why = Vec::new();
     if !r.engaged_before {
-        why.push("imcd was not active before the fault".to_string());
+        let st = r.state_before.map_or("no status", |c| {
+            ["off", "standby", "active", "fault"]
+                .get(usize::from(c))
+                .copied()
+                .unwrap_or("unknown")
+        });
+        why.push(format!(
+            "imcd was not active before the fault (state {st}: the run is void)"
+        ));
     }
     if r.onset_ns.is_none() {
         why.push("the fault did not show in the log".into());
