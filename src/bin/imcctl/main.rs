@@ -8,6 +8,7 @@ mod compare;
 mod cut_log;
 mod decode;
 mod design;
+mod fault_check;
 mod fig42;
 mod files;
 mod plot;
@@ -50,6 +51,8 @@ enum Command {
         /// The folder.
         dir: std::path::PathBuf,
     },
+    /// Judge one fault-injection run from its candump log (a row of RELIABILITY.md's table).
+    FaultCheck(fault_check::Args),
 }
 
 #[path = "../support/docs.rs"]
@@ -75,6 +78,7 @@ fn main() {
         Command::GenerateDocs { dir } => {
             docs::generate(<Cli as clap::CommandFactory>::command(), &dir).map(|()| 0)
         }
+        Command::FaultCheck(a) => fault_check::run(a),
     };
     match result {
         Ok(code) => std::process::exit(code),
