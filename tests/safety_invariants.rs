@@ -1,10 +1,13 @@
 //! Invariants of the safety envelope, checked exhaustively over every combination of the
 //! boolean inputs (and a set of numeric anomalies) from many starting states, and over random
 //! input sequences with proptest. The checker recomputes every rule from the config and the
-//! inputs alone; it never calls the envelope's own helpers.
+//! inputs alone; it never calls the envelope's own helpers. Besides the invariants (exclusive,
+//! bounded, rate-limited, safe in time) it holds the envelope to its documented behaviour
+//! exactly: each fault bit, the latched bits, the set speed, the cause of every transition and
+//! refusal, the traction drive factor (`traction.rs`'s law) and the command it shapes.
 
 use imcd::safety::{
-    BusHealth, Command, Envelope, EnvelopeConfig, FaultBits, InputValidity, Inputs, Output,
+    BusHealth, Cause, Command, Envelope, EnvelopeConfig, FaultBits, InputValidity, Inputs, Output,
     Request, State,
 };
 use proptest::prelude::*;
@@ -21,7 +24,50 @@ struct Checker {
     /// Ticks since the state last left Active (0 on that tick), counted while not Active;
     /// None if never Active since start. Restarts on every exit.
     since_left_active: Option<u32>,
+    /// Traction drive factor in [0, 1], by the law of `src/safety/traction.rs`'s doc.
+    drive_factor: f64,
+    /// Every fault bit seen since entering Fault; empty outside Fault.
+    latched: FaultBits,
+    /// The set speed of the last accepted engage request while Active; None outside Active.
+    set_speed_mps: Option<f64>,
     ticks: u64,
+}
+
+/// The fault bits the doc (`src/safety/mod.rs`, `faults.rs`) assigns to one tick's inputs.
+fn expected_faults(cfg: &EnvelopeConfig, i: &Inputs) -> FaultBits {
+    let v = i.validity;
+    let speed_ok = i.measured_speed_mps.is_finite()
+        && i.measured_speed_mps >= cfg.speed_min_mps
+        && i.measured_speed_mps <= cfg.speed_max_mps;
+    let set_speed_ok = i.engage_request.is_none_or(f64::is_finite);
+    let request_ok = i.requested.throttle_pct.is_finite() && i.requested.brake_pct.is_finite();
+    [
+        (v.stale, FaultBits::STALE_INPUT),
+        (v.bad_crc, FaultBits::CRC),
+        (v.bad_counter, FaultBits::COUNTER),
+        (i.bus == BusHealth::BusOff, FaultBits::BUS_OFF),
+        (i.bus == BusHealth::Down, FaultBits::BUS_DOWN),
+        (!i.loop_healthy, FaultBits::LOOP_OVERRUN),
+        (i.foreign_sender, FaultBits::FOREIGN_SENDER),
+        (!i.config_ok, FaultBits::CONFIG),
+        (
+            v.out_of_range || !speed_ok || !i.slip_ratio.is_finite() || !set_speed_ok,
+            FaultBits::RANGE,
+        ),
+        (!request_ok, FaultBits::CONTROLLER),
+    ]
+    .into_iter()
+    .filter(|(on, _)| *on)
+    .fold(FaultBits::EMPTY, |acc, (_, bit)| acc | bit)
+}
+
+/// Moves `from` toward `to` by at most `up` (rising) or `down` (falling), landing on `to`.
+fn toward(from: f64, to: f64, up: f64, down: f64) -> f64 {
+    if to > from {
+        to.min(from + up)
+    } else {
+        to.max(from - down)
+    }
 }
 
 /// Everything healthy, as the envelope's doc defines it, recomputed here.
@@ -66,6 +112,9 @@ impl Checker {
             },
             prev_engage_present: false,
             since_left_active: None,
+            drive_factor: 1.0,
+            latched: FaultBits::EMPTY,
+            set_speed_mps: None,
             ticks: 0,
         }
     }
@@ -89,6 +138,13 @@ impl Checker {
             )
         };
         let healthy = healthy(&cfg, i);
+        let faults = expected_faults(&cfg, i);
+        assert_eq!(
+            faults.is_empty(),
+            healthy,
+            "the checker's rules disagree: {}",
+            ctx()
+        );
         let fresh = i.engage_request.is_some() && !self.prev_engage_present;
         let set_ok = i
             .engage_request
@@ -159,33 +215,88 @@ impl Checker {
             Some(t) => {
                 assert_eq!((t.from, t.to), (self.prev_state, out.state), "{}", ctx());
                 assert_ne!(t.from, t.to, "{}", ctx());
+                // The cause column of the state table.
+                let cause = match (t.from, t.to) {
+                    (_, State::Fault) => Cause::Faults(faults),
+                    (_, State::Active) => Cause::Engage,
+                    (State::Off, State::Standby) => Cause::Armed,
+                    (State::Active, State::Standby) if i.brake_pedal => Cause::BrakePedal,
+                    (State::Active, State::Standby) => Cause::Cancel,
+                    (from, to) => panic!("no row {from:?} -> {to:?}: {}", ctx()),
+                };
+                assert_eq!(t.cause, cause, "{}", ctx());
             }
             None => assert_eq!(out.state, self.prev_state, "{}", ctx()),
         }
-        assert_eq!(out.refused.is_some(), fresh && !accept, "{}", ctx());
+        // A refusal names the first failing check, in the documented order.
+        let refused = if !fresh || accept {
+            None
+        } else if !faults.is_empty() {
+            Some(Cause::Faults(faults))
+        } else if i.brake_pedal {
+            Some(Cause::BrakePedal)
+        } else if i.cancel_request {
+            Some(Cause::Cancel)
+        } else {
+            Some(Cause::InvalidSetSpeed)
+        };
+        assert_eq!(out.refused, refused, "{}", ctx());
+        // Latched: every fault bit since entering Fault; nothing outside it.
+        self.latched = if out.state == State::Fault {
+            self.latched | faults
+        } else {
+            FaultBits::EMPTY
+        };
+        assert_eq!(out.latched_faults, self.latched, "latched bits: {}", ctx());
         assert_eq!(
             out.state == State::Fault,
             !out.latched_faults.is_empty(),
             "{}",
             ctx()
         );
-        assert_eq!(out.set_speed_mps.is_some(), is_active, "{}", ctx());
+        // Set speed: latched from the accepted request, changed only by another accepted one.
+        self.set_speed_mps = match (is_active, accept) {
+            (true, true) => i.engage_request,
+            (true, false) => self.set_speed_mps,
+            (false, _) => None,
+        };
         assert_eq!(
-            out.fault_bits.contains(FaultBits::BRAKE_PEDAL),
-            i.brake_pedal
-        );
-        assert_eq!(
-            out.fault_bits.intersects(FaultBits::FAULTS),
-            !healthy,
-            "{}",
+            out.set_speed_mps,
+            self.set_speed_mps,
+            "set speed: {}",
             ctx()
         );
+        assert_eq!(out.set_speed_mps.is_some(), is_active, "{}", ctx());
+        let pedal = if i.brake_pedal {
+            FaultBits::BRAKE_PEDAL
+        } else {
+            FaultBits::EMPTY
+        };
+        assert_eq!(out.fault_bits, faults | pedal, "fault bits: {}", ctx());
         // (g) anything non-finite: safe side.
         if any_non_finite(i) {
             assert!(!is_active && c.throttle_pct == 0.0, "{}", ctx());
         }
         let r = out.traction_reduction_pct;
         assert!((0.0..=100.0).contains(&r), "{}", ctx());
+        // Traction control, every tick whatever the state (the law in traction.rs's doc).
+        let s = i.slip_ratio;
+        self.drive_factor = if !s.is_finite() {
+            0.0
+        } else if s > cfg.slip_threshold {
+            let wanted = 1.0 - cfg.slip_gain * (s - cfg.slip_threshold);
+            self.drive_factor.min(wanted.max(0.0).min(1.0))
+        } else {
+            (self.drive_factor + cfg.traction_recovery_pct_s / 100.0 * cfg.period_s).min(1.0)
+        };
+        let spinning = !s.is_finite() || s > cfg.slip_threshold;
+        let cutting = spinning && self.drive_factor < 1.0;
+        assert!(
+            (r - 100.0 * (1.0 - self.drive_factor)).abs() <= 1e-9,
+            "traction reduction, drive factor {}: {}",
+            self.drive_factor,
+            ctx()
+        );
 
         if is_active && !was_active {
             // Engage tick: hold the released command, throttle 0.
@@ -207,7 +318,7 @@ impl Checker {
                 ctx()
             );
             assert!(
-                prev.throttle_pct - c.throttle_pct <= td + EPS || i.slip_ratio > cfg.slip_threshold,
+                prev.throttle_pct - c.throttle_pct <= td + EPS || cutting,
                 "throttle down: {}",
                 ctx()
             );
@@ -240,6 +351,23 @@ impl Checker {
                 ctx()
             );
             assert!(c.brake_pct <= prev.brake_pct.max(rb) + EPS, "{}", ctx());
+            // Exactly the documented shaping: the owner ramps toward its goal at its rate; the
+            // throttle goal is scaled by the drive factor and reached at once while cutting.
+            let goal_t = rt * self.drive_factor;
+            let brake_owns = prev.brake_pct > 0.0 || (prev.throttle_pct == 0.0 && rb > 0.0);
+            let (want_t, want_b) = if brake_owns {
+                (0.0, toward(prev.brake_pct, rb, bu, bd))
+            } else if cutting && goal_t < prev.throttle_pct {
+                (goal_t, 0.0)
+            } else {
+                (toward(prev.throttle_pct, goal_t, tu, td), 0.0)
+            };
+            assert!(
+                (c.throttle_pct - want_t).abs() <= EPS && (c.brake_pct - want_b).abs() <= EPS,
+                "shaped command, wanted ({want_t}, {want_b}) at drive factor {}: {}",
+                self.drive_factor,
+                ctx()
+            );
         } else {
             // (d) outside Active: throttle 0, brake monotone toward the safe brake, and (e) the
             // whole safe command within fault_periods ticks of leaving Active.
@@ -264,6 +392,28 @@ impl Checker {
             if i.brake_pedal || deadline {
                 assert_eq!(c, safe, "not safe in time (since {since:?}): {}", ctx());
             }
+            // Exactly linear over the ticks left, never slower than the brake rates.
+            let left = since.map_or(0, |n| cfg.fault_periods.saturating_sub(n));
+            let want_b = if i.brake_pedal || left <= 1 {
+                safe.brake_pct
+            } else {
+                let linear = (safe.brake_pct - prev.brake_pct).abs() / f64::from(left);
+                let (bu, bd) = (
+                    cfg.brake_rate_up_pct_s * cfg.period_s,
+                    cfg.brake_rate_down_pct_s * cfg.period_s,
+                );
+                toward(
+                    prev.brake_pct,
+                    safe.brake_pct,
+                    linear.max(bu),
+                    linear.max(bd),
+                )
+            };
+            assert!(
+                (c.brake_pct - want_b).abs() <= EPS,
+                "release, wanted brake {want_b} ({left} ticks left): {}",
+                ctx()
+            );
             self.since_left_active = since;
         }
 
@@ -572,6 +722,122 @@ fn the_checker_catches_a_broken_command() {
     let caught =
         std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| chk.check(&cancel, &late)));
     assert!(caught.is_err(), "checker missed a late release");
+}
+
+/// True if the checker, in the state `rig` left it in, rejects `out` as the answer to `i`.
+fn rejects(rig: &Rig, i: &Inputs, out: &Output) -> bool {
+    let mut chk = rig.chk.clone();
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| chk.check(i, out))).is_err()
+}
+
+#[test]
+fn the_checker_catches_wrong_bits_set_speeds_causes_and_shaping() {
+    // Each doctored output differs from the envelope's real one in one documented respect;
+    // the real one must pass and every doctored one must be rejected.
+    let cfg = EnvelopeConfig::default();
+    let mut rig = Rig::new(cfg);
+    rig.step(&OK);
+    rig.step(&engage());
+    rig.run(wanting(40.0, 0.0), 100);
+    let mut cases: Vec<(&str, Inputs, Output, Output)> = Vec::new();
+    let mut add = |what, i: Inputs, f: &dyn Fn(&mut Output)| {
+        let good = rig.env.clone().step(&i);
+        let mut bad = good;
+        f(&mut bad);
+        assert!(
+            !rejects(&rig, &i, &good),
+            "{what}: the real output is rejected"
+        );
+        cases.push((what, i, good, bad));
+    };
+    let stale = Inputs {
+        validity: InputValidity {
+            stale: true,
+            ..InputValidity::OK
+        },
+        ..OK
+    };
+    add("a wrong fault bit", stale, &|o| {
+        o.fault_bits = FaultBits::CRC
+    });
+    add("a wrong latched bit", stale, &|o| {
+        o.latched_faults = FaultBits::STALE_INPUT | FaultBits::CRC
+    });
+    add("a wrong fault cause", stale, &|o| {
+        o.event = o.event.map(|t| imcd::safety::Transition {
+            cause: Cause::Faults(FaultBits::CRC),
+            ..t
+        })
+    });
+    add("a wrong set speed", wanting(40.0, 0.0), &|o| {
+        o.set_speed_mps = Some(21.0)
+    });
+    add(
+        "a set speed not taken from an accepted request",
+        Inputs {
+            engage_request: Some(30.0),
+            ..wanting(40.0, 0.0)
+        },
+        &|o| o.set_speed_mps = Some(20.0),
+    );
+    add(
+        "a wrong refusal cause",
+        Inputs {
+            engage_request: Some(30.0),
+            brake_pedal: true,
+            cancel_request: true,
+            ..OK
+        },
+        &|o| o.refused = Some(Cause::Cancel),
+    );
+    add("a throttle that lags its ramp", wanting(60.0, 0.0), &|o| {
+        o.command.throttle_pct = 40.25;
+        o.applied.throttle_pct = 40.25
+    });
+    add(
+        "a traction reduction off the law",
+        Inputs {
+            slip_ratio: 0.25,
+            ..wanting(40.0, 0.0)
+        },
+        &|o| o.traction_reduction_pct = 40.0,
+    );
+    for (what, i, _good, bad) in &cases {
+        assert!(rejects(&rig, i, bad), "checker missed {what}: {bad:?}");
+    }
+
+    // Slip above the threshold while traction control is off (gain 0) is not a cut: the
+    // throttle must still fall at its down-rate. The old checker let any fall through here.
+    let cfg = EnvelopeConfig {
+        slip_gain: 0.0,
+        ..EnvelopeConfig::default()
+    };
+    let mut rig = Rig::new(cfg);
+    rig.step(&OK);
+    rig.step(&engage());
+    rig.run(wanting(40.0, 0.0), 100);
+    let spin = Inputs {
+        slip_ratio: 0.3,
+        ..wanting(0.0, 0.0)
+    };
+    let good = rig.env.clone().step(&spin);
+    assert_eq!(good.command.throttle_pct, 39.0);
+    assert!(!rejects(&rig, &spin, &good));
+    let cut = Output {
+        command: Command {
+            throttle_pct: 0.0,
+            ..good.command
+        },
+        applied: Request {
+            throttle_pct: 0.0,
+            brake_pct: 0.0,
+        },
+        ..good
+    };
+    assert!(
+        rejects(&rig, &spin, &cut),
+        "checker let a non-cut drop at once"
+    );
 }
 
 // ---- random sequences ----
