@@ -722,6 +722,74 @@ struct Limits {
     safe_brake: f64,
     fault_periods: u64,
     slip_threshold: f64,
+    slip_gain: f64,
+    /// Drive factor regained per tick below the threshold (fraction of full drive).
+    recovery_step: f64,
+    throttle_pct_per_unit: f64,
+}
+
+/// What the loop must have done so far, recomputed tick by tick from its inputs and the
+/// documented rules (src/safety/mod.rs, traction.rs; the status frame in control_loop.rs).
+#[derive(Debug, Default)]
+struct Model {
+    /// Traction drive factor in [0, 1] (the law in src/safety/traction.rs).
+    drive_factor: f64,
+    /// Spinning above the threshold with drive reduced: only then may throttle fall at once.
+    cutting: bool,
+    /// Every fault bit since entering Fault; empty outside it.
+    latched: FaultBits,
+    /// The set speed of the last accepted engage request while Active.
+    set_speed_mps: Option<f64>,
+    /// An engage request was present on the previous tick (a held one is no request).
+    engage_last_tick: bool,
+    /// Fault bits seen since the last status frame or state change, whichever is later.
+    since_status: FaultBits,
+}
+
+impl Model {
+    fn new() -> Model {
+        Model {
+            drive_factor: 1.0,
+            ..Model::default()
+        }
+    }
+
+    /// Advances the model by tick `t`, before `Limits::check` looks at it.
+    fn update(&mut self, lim: &Limits, t: &Tick) {
+        let s = &t.out.safety;
+        let slip = t.out.inputs.slip_ratio;
+        self.drive_factor = if !slip.is_finite() {
+            0.0
+        } else if slip > lim.slip_threshold {
+            let wanted = 1.0 - lim.slip_gain * (slip - lim.slip_threshold);
+            self.drive_factor.min(wanted.clamp(0.0, 1.0))
+        } else {
+            (self.drive_factor + lim.recovery_step).min(1.0)
+        };
+        self.cutting = (!slip.is_finite() || slip > lim.slip_threshold) && self.drive_factor < 1.0;
+        self.latched = if s.state == State::Fault {
+            self.latched | (s.fault_bits & FaultBits::FAULTS)
+        } else {
+            FaultBits::EMPTY
+        };
+        let fresh = t.out.inputs.engage_request.is_some() && !self.engage_last_tick;
+        self.engage_last_tick = t.out.inputs.engage_request.is_some();
+        let accepted = fresh && s.refused.is_none();
+        self.set_speed_mps = match (s.state == State::Active, accepted) {
+            (true, true) => t.out.inputs.engage_request,
+            (true, false) => self.set_speed_mps,
+            (false, _) => None,
+        };
+        if s.event.is_some() {
+            self.since_status = FaultBits::EMPTY;
+        }
+        self.since_status = self.since_status | s.fault_bits;
+    }
+
+    /// After a status frame went out: it carried `since_status`, which starts again.
+    fn status_sent(&mut self) {
+        self.since_status = FaultBits::EMPTY;
+    }
 }
 
 impl Limits {
@@ -738,11 +806,20 @@ impl Limits {
             safe_brake: s.safe_brake_pct,
             fault_periods: u64::from(s.fault_periods),
             slip_threshold: s.slip_threshold,
+            slip_gain: s.slip_gain,
+            recovery_step: s.traction_recovery_pct_s / 100.0 * t,
+            throttle_pct_per_unit: b.cfg.actuator.throttle_pct_per_unit,
         }
     }
 
     /// `left`: the tick Active was last left, if the loop is not Active now.
-    fn check(&self, prev: Option<&Tick>, t: &Tick, left: Option<u64>) -> Result<(), String> {
+    fn check(
+        &self,
+        prev: Option<&Tick>,
+        t: &Tick,
+        left: Option<u64>,
+        m: &Model,
+    ) -> Result<(), String> {
         let c = t.cmd;
         let q = PCT_QUANTUM;
         let ctx = || format!("tick {}: {:?} after {:?}", t.k, c, prev.map(|p| p.cmd));
@@ -768,6 +845,36 @@ impl Limits {
             {
                 return fail("status frame disagrees with the loop");
             }
+            if s.fault_bits != m.since_status.bits() {
+                return fail(&format!(
+                    "FAULT_BITS {:#x}, not the bits since the last status or state change {}",
+                    s.fault_bits, m.since_status
+                ));
+            }
+            // SPEED_ERROR: accepted set speed minus the measured speed, saturated (0.02 m/s
+            // quantum), 0 outside Active.
+            let want = m
+                .set_speed_mps
+                .map_or(0.0, |v| (v - t.out.inputs.speed_mps).clamp(-10.24, 10.22));
+            if (s.speed_error_mps - want).abs() > 0.02 + 1e-9 {
+                return fail(&format!("SPEED_ERROR {} is not {want}", s.speed_error_mps));
+            }
+        }
+        if t.out.safety.latched_faults != m.latched {
+            return fail(&format!(
+                "latched {} is not every bit since entering Fault ({})",
+                t.out.safety.latched_faults, m.latched
+            ));
+        }
+        if t.out.safety.set_speed_mps != m.set_speed_mps {
+            return fail(&format!(
+                "set speed {:?} is not the last accepted one {:?}",
+                t.out.safety.set_speed_mps, m.set_speed_mps
+            ));
+        }
+        let reduction = 100.0 * (1.0 - m.drive_factor);
+        if (t.out.safety.traction_reduction_pct - reduction).abs() > 1e-9 {
+            return fail(&format!("traction reduction is not {reduction} %"));
         }
         let Some(p) = prev.map(|p| p.cmd) else {
             return Ok(());
@@ -776,11 +883,19 @@ impl Limits {
             (true, true) => {
                 let dt = c.throttle_pct - p.throttle_pct;
                 let db = c.brake_pct - p.brake_pct;
-                // Exception (src/safety/mod.rs): while the wheels spin above the threshold,
-                // throttle may fall at once.
-                let cutting = t.out.inputs.slip_ratio > self.slip_threshold;
-                if dt > self.t_up + q || (!cutting && -dt > self.t_down + q) {
+                // Exception (src/safety/mod.rs): while the wheels spin above the threshold and
+                // traction control reduces drive, throttle may fall at once, to the cut goal
+                // (the requested throttle times the drive factor) and no lower.
+                if dt > self.t_up + q || (!m.cutting && -dt > self.t_down + q) {
                     return fail("throttle rate");
+                }
+                if -dt > self.t_down + q {
+                    let u = t.out.requested_effort;
+                    let wanted = (u.max(0.0) * self.throttle_pct_per_unit).min(self.t_max);
+                    let goal = wanted * m.drive_factor;
+                    if (c.throttle_pct - goal).abs() > q {
+                        return fail(&format!("a traction cut to {goal} went elsewhere"));
+                    }
                 }
                 if db > self.b_up + q || -db > self.b_down + q {
                     return fail("brake rate");
@@ -811,12 +926,15 @@ impl Limits {
 }
 
 fn run_script(b: &Built, script: &[(Ev, usize)]) -> Result<(u64, u64), String> {
+    check_ticks(b, &script_ticks(b, script))
+}
+
+/// The ticks of one script, at least 300 of them, from a fresh rig.
+fn script_ticks(b: &Built, script: &[(Ev, usize)]) -> Vec<Tick> {
     const TICKS: usize = 300;
-    let lim = Limits::of(b);
     let mut rig = Rig::new(b);
     rig.settle_plant_at(effort_of(b, b.cfg.safety.safe_brake_pct));
     let mut ticks: Vec<Tick> = rig.run(15);
-    let (mut active, mut faults) = (0, 0);
     for (e, len) in script.iter().cycle() {
         if ticks.len() >= TICKS {
             break;
@@ -827,10 +945,18 @@ fn run_script(b: &Built, script: &[(Ev, usize)]) -> Result<(u64, u64), String> {
             ticks.push(rig.step());
         }
     }
+    ticks
+}
+
+/// Checks every tick with [`Limits::check`]; returns the ticks Active and in Fault.
+fn check_ticks(b: &Built, ticks: &[Tick]) -> Result<(u64, u64), String> {
+    let lim = Limits::of(b);
+    let (mut active, mut faults) = (0, 0);
     for w in ticks.windows(2) {
         assert_eq!(w[1].k, w[0].k + 1, "every step is checked");
     }
     let mut left = None;
+    let mut model = Model::new();
     for i in 0..ticks.len() {
         let t = &ticks[i];
         let prev = i.checked_sub(1).map(|j| &ticks[j]);
@@ -843,7 +969,11 @@ fn run_script(b: &Built, script: &[(Ev, usize)]) -> Result<(u64, u64), String> {
         if t.out.safety.state == State::Fault {
             faults += 1;
         }
-        lim.check(prev, t, left)?;
+        model.update(&lim, t);
+        lim.check(prev, t, left, &model)?;
+        if t.status.is_some() {
+            model.status_sent();
+        }
     }
     Ok((active, faults))
 }
@@ -880,4 +1010,72 @@ fn the_random_scripts_reach_active_and_fault() {
     }
     assert!(engaged_runs >= 16, "{engaged_runs} of 32 scripts engaged");
     assert!(faulted_runs >= 16, "{faulted_runs} of 32 scripts faulted");
+}
+
+#[test]
+fn the_limits_checker_rejects_doctored_ticks() {
+    // A checker that cannot fail proves nothing: one real run passes, and each copy of it with
+    // one documented respect broken on one tick fails.
+    let b = built(SHIPPED);
+    let script = [
+        (Ev::Press(V0_MPS + 1.0), 200),
+        (Ev::Slip(0.25), 5),
+        (Ev::Slip(0.0), 100),
+        (Ev::Corrupt, 10),
+        (Ev::Quiet, 60),
+    ];
+    let ticks = script_ticks(b, &script);
+    check_ticks(b, &ticks).expect("the real run passes");
+    let find = |what: &str, f: &dyn Fn(&Tick) -> bool| {
+        ticks
+            .iter()
+            .position(f)
+            .unwrap_or_else(|| panic!("the run has no tick with {what}"))
+    };
+    let active_status = find("a status while Active", &|t| {
+        t.cmd.active && t.status.is_some() && t.k > 100
+    });
+    let fault = find("a Fault tick", &|t| t.out.safety.state == State::Fault);
+    let fault_status = find("a status in Fault", &|t| {
+        t.out.safety.state == State::Fault && t.status.is_some()
+    });
+    let steady = find("a steady Active tick with throttle", &|t| {
+        t.cmd.active && t.k > 150 && t.cmd.throttle_pct > 1.0 && t.out.inputs.slip_ratio == 0.0
+    });
+    type Doctor = (&'static str, usize, fn(&mut Tick));
+    let doctored: [Doctor; 5] = [
+        ("a latched bit never seen", fault, |t| {
+            t.out.safety.latched_faults = t.out.safety.latched_faults | FaultBits::CONFIG
+        }),
+        ("a set speed not accepted", active_status, |t| {
+            t.out.safety.set_speed_mps = t.out.safety.set_speed_mps.map(|v| v + 1.0)
+        }),
+        ("FAULT_BITS with a bit not seen", fault_status, |t| {
+            let s = t.status.as_mut().unwrap();
+            s.fault_bits |= FaultBits::CONFIG.bits();
+        }),
+        ("SPEED_ERROR off the set speed", active_status, |t| {
+            t.status.as_mut().unwrap().speed_error_mps += 0.5
+        }),
+        (
+            "a throttle dropped at once with no traction cut",
+            steady,
+            |t| t.cmd.throttle_pct = 0.0,
+        ),
+    ];
+    for (what, j, doctor) in doctored {
+        let mut bad = ticks.clone();
+        doctor(&mut bad[j]);
+        assert!(check_ticks(b, &bad).is_err(), "the checker missed {what}");
+    }
+    // Slip a hair above the threshold cuts drive by a hair: a fall to 0 is far below the cut
+    // goal. The old rule (any fall at all while slip > threshold) let this through.
+    let mut bad = ticks.clone();
+    let lim = Limits::of(b);
+    bad[steady].out.inputs.slip_ratio = lim.slip_threshold + 1e-15;
+    bad[steady].cmd.throttle_pct = 0.0;
+    assert!(
+        check_ticks(b, &bad).is_err(),
+        "the checker let a non-cut drop at once"
+    );
 }
