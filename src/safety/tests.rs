@@ -458,3 +458,55 @@ fn new_rejects_an_invalid_config() {
         })
     ));
 }
+
+#[test]
+fn net_pct_is_throttle_minus_brake() {
+    let c = |throttle_pct, brake_pct| Command {
+        throttle_pct,
+        brake_pct,
+        active: true,
+    };
+    assert_eq!(c(30.0, 0.0).net_pct(), 30.0);
+    assert_eq!(c(0.0, 20.0).net_pct(), -20.0);
+    assert_eq!(c(0.0, 0.0).net_pct(), 0.0);
+}
+
+#[test]
+fn fault_bits_intersect_with_and() {
+    let a = FaultBits::STALE_INPUT | FaultBits::CRC;
+    let b = FaultBits::CRC | FaultBits::BUS_OFF;
+    assert_eq!(a & b, FaultBits::CRC);
+    assert_eq!(a & FaultBits::BUS_DOWN, FaultBits::EMPTY);
+    assert_eq!((a | FaultBits::BRAKE_PEDAL) & FaultBits::FAULTS, a);
+}
+
+#[test]
+fn every_cause_has_its_log_text() {
+    let texts: Vec<String> = [
+        Cause::Armed,
+        Cause::Engage,
+        Cause::Cancel,
+        Cause::BrakePedal,
+        Cause::Faults(FaultBits::STALE_INPUT),
+        Cause::InvalidSetSpeed,
+    ]
+    .iter()
+    .map(ToString::to_string)
+    .collect();
+    assert_eq!(
+        texts,
+        [
+            "armed",
+            "engage request",
+            "cancel request",
+            "brake pedal",
+            "faults STALE_INPUT",
+            "set speed out of range"
+        ]
+    );
+    let states: Vec<String> = [State::Off, State::Standby, State::Active, State::Fault]
+        .iter()
+        .map(ToString::to_string)
+        .collect();
+    assert_eq!(states, ["off", "standby", "active", "fault"]);
+}
