@@ -413,4 +413,81 @@ mod tests {
         assert_eq!(m.observe(30 * MS, &wrong), RxEvent::Ignored);
         assert_eq!(m.bucket(), 10);
     }
+
+    #[test]
+    fn trips_only_when_the_bucket_exceeds_the_trip_level() {
+        // Two bad frames fill the bucket to exactly trip_level (10): still valid; a third trips.
+        let mut m = mon();
+        m.observe(0, &ok(0));
+        let crc = Err(DecodeError::Crc {
+            expected: 1,
+            got: 2,
+        });
+        m.observe(10 * MS, &crc);
+        m.observe(20 * MS, &crc);
+        assert_eq!(m.bucket(), 10);
+        assert!(
+            m.is_valid(),
+            "a bucket at the trip level has not exceeded it"
+        );
+        m.observe(30 * MS, &crc);
+        assert!(!m.is_valid());
+    }
+
+    #[test]
+    fn an_unpacked_crc_mismatch_is_a_crc_error() {
+        // Tools feed unpack()'s outcome, where a bad CRC is a field rather than an error.
+        let mut m = mon();
+        m.observe(0, &ok(0));
+        let bad = Ok(DecodeInfo {
+            counter: Some(1),
+            crc_mismatch: Some(crate::can::CrcMismatch {
+                expected: 0x12,
+                got: 0x34,
+            }),
+            out_of_range: None,
+            multiplexor: None,
+        });
+        assert_eq!(m.observe(10 * MS, &bad), RxEvent::Crc);
+        assert_eq!(m.stats().crc_errors, 1);
+        assert_eq!(m.stats().frames_ok, 1);
+    }
+
+    #[test]
+    fn event_names_as_imcctl_prints_them() {
+        let names: Vec<&str> = [
+            RxEvent::Ok,
+            RxEvent::Crc,
+            RxEvent::Dlc,
+            RxEvent::Range(2),
+            RxEvent::CounterRepeat,
+            RxEvent::CounterJump { lost: 1 },
+            RxEvent::Ignored,
+        ]
+        .iter()
+        .map(RxEvent::as_str)
+        .collect();
+        assert_eq!(
+            names,
+            [
+                "ok",
+                "crc",
+                "dlc",
+                "range",
+                "counter-repeat",
+                "counter-jump",
+                "ignored"
+            ]
+        );
+    }
+
+    #[test]
+    fn config_from_the_dbc_cycle_time_and_counter() {
+        let dbc = crate::can::Dbc::parse(include_str!("../../dbc/imcd.dbc")).expect("dbc");
+        // ACTUATOR_CMD: GenMsgCycleTime 10 ms, a 4-bit COUNTER.
+        let codec = dbc.message("ACTUATOR_CMD").expect("ACTUATOR_CMD");
+        let cfg = RxConfig::for_message(codec).expect("a cycle time");
+        assert_eq!(cfg, RxConfig::new(10 * MS, 16));
+        assert_eq!(RxMonitor::new(cfg).config(), &cfg);
+    }
 }
