@@ -1079,3 +1079,31 @@ fn the_limits_checker_rejects_doctored_ticks() {
         "the checker let a non-cut drop at once"
     );
 }
+
+#[test]
+fn the_shutdown_frame_is_the_safe_command_and_keeps_the_alive_counter() {
+    // ControlLoop::safe_frame is the last frame imcd sends: it must say throttle 0, the safe
+    // brake, ACTIVE 0, with the next alive counter of the ACTUATOR_CMD stream.
+    for which in [SHIPPED, RIG] {
+        let b = built(which);
+        let mut rig = engaged(b, V0_MPS + 1.0, 2.0);
+        let last = rig.step().out.actuator;
+        let codec = b
+            .dbc
+            .message(&b.cfg.bus.messages.actuator)
+            .expect("ACTUATOR_CMD");
+        let mut v = vec![0.0; codec.signals().len()];
+        let info_last = codec.decode(&last, &mut v).expect("a valid frame");
+        let safe = rig.lp.safe_frame();
+        let info = codec.decode(&safe, &mut v).expect("a valid frame");
+        let get = |name: &str| v[codec.signal_index(name).expect(name)];
+        assert_eq!(get("THROTTLE_PCT"), 0.0, "{which}");
+        assert!(
+            (get("BRAKE_PCT") - b.cfg.safety.safe_brake_pct).abs() <= PCT_QUANTUM,
+            "{which}"
+        );
+        assert_eq!(get("ACTIVE"), 0.0, "{which}");
+        let next = codec.next_counter(info_last.counter.expect("a counter"));
+        assert_eq!(info.counter, Some(next), "{which}");
+    }
+}
