@@ -510,3 +510,13 @@ fn every_cause_has_its_log_text() {
         .collect();
     assert_eq!(states, ["off", "standby", "active", "fault"]);
 }
+
+#[test]
+fn config_returns_the_validated_config() {
+    let cfg = EnvelopeConfig {
+        safe_brake_pct: 5.0,
+        fault_periods: 7,
+        ..EnvelopeConfig::default()
+    };
+    assert_eq!(env_with(cfg).config(), &cfg);
+}
