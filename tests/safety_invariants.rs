@@ -285,7 +285,7 @@ impl Checker {
             0.0
         } else if s > cfg.slip_threshold {
             let wanted = 1.0 - cfg.slip_gain * (s - cfg.slip_threshold);
-            self.drive_factor.min(wanted.max(0.0).min(1.0))
+            self.drive_factor.min(wanted.clamp(0.0, 1.0))
         } else {
             (self.drive_factor + cfg.traction_recovery_pct_s / 100.0 * cfg.period_s).min(1.0)
         };

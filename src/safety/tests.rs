@@ -520,3 +520,22 @@ fn config_returns_the_validated_config() {
     };
     assert_eq!(env_with(cfg).config(), &cfg);
 }
+
+#[test]
+fn slip_exactly_at_the_threshold_is_grip() {
+    // traction.rs: s <= s0 grips, so drive recovers on that tick and nothing is cut.
+    let mut e = active_at(40.0, 0.0);
+    let out = e.step(&Inputs {
+        slip_ratio: 0.25,
+        ..wanting(40.0, 0.0)
+    });
+    assert!((out.traction_reduction_pct - 50.0).abs() < 1e-9);
+    let at = e.step(&Inputs {
+        slip_ratio: EnvelopeConfig::default().slip_threshold,
+        ..wanting(10.0, 0.0)
+    });
+    // Recovered by 0.005 of full drive; the throttle (20 %) falls toward 10 x 0.505 at the
+    // 1 %/tick down-rate, not at once.
+    assert!((at.traction_reduction_pct - 49.5).abs() < 1e-9);
+    assert!((at.command.throttle_pct - 19.0).abs() < 1e-9);
+}
