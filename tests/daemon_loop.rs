@@ -783,7 +783,7 @@ impl Model {
         if s.event.is_some() {
             self.since_status = FaultBits::EMPTY;
         }
-        self.since_status = self.since_status | s.fault_bits;
+        self.since_status |= s.fault_bits;
     }
 
     /// After a status frame went out: it carried `since_status`, which starts again.
@@ -1045,7 +1045,7 @@ fn the_limits_checker_rejects_doctored_ticks() {
     type Doctor = (&'static str, usize, fn(&mut Tick));
     let doctored: [Doctor; 5] = [
         ("a latched bit never seen", fault, |t| {
-            t.out.safety.latched_faults = t.out.safety.latched_faults | FaultBits::CONFIG
+            t.out.safety.latched_faults |= FaultBits::CONFIG
         }),
         ("a set speed not accepted", active_status, |t| {
             t.out.safety.set_speed_mps = t.out.safety.set_speed_mps.map(|v| v + 1.0)
