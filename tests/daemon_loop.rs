@@ -1018,12 +1018,13 @@ fn the_limits_checker_rejects_doctored_ticks() {
     // one documented respect broken on one tick fails.
     let b = built(SHIPPED);
     let script = [
-        (Ev::Press(V0_MPS + 1.0), 200),
+        (Ev::Press(V0_MPS + 1.0), 150),
         (Ev::Slip(0.25), 5),
-        (Ev::Slip(0.0), 100),
+        (Ev::Slip(0.0), 60),
         (Ev::Corrupt, 10),
         (Ev::Quiet, 60),
     ];
+    // 15 + 150 + 5 + 60 + 10 + 60 = 300 ticks: script_ticks stops at 300, after the fault.
     let ticks = script_ticks(b, &script);
     check_ticks(b, &ticks).expect("the real run passes");
     let find = |what: &str, f: &dyn Fn(&Tick) -> bool| {
@@ -1040,7 +1041,7 @@ fn the_limits_checker_rejects_doctored_ticks() {
         t.out.safety.state == State::Fault && t.status.is_some()
     });
     let steady = find("a steady Active tick with throttle", &|t| {
-        t.cmd.active && t.k > 150 && t.cmd.throttle_pct > 1.0 && t.out.inputs.slip_ratio == 0.0
+        t.cmd.active && t.k > 100 && t.cmd.throttle_pct > 1.0 && t.out.inputs.slip_ratio == 0.0
     });
     type Doctor = (&'static str, usize, fn(&mut Tick));
     let doctored: [Doctor; 5] = [
