@@ -493,3 +493,84 @@ fn send_failure_from_active_faults_latches_and_needs_a_fresh_engage() {
     assert!(out.latched_faults.contains(FaultBits::SEND_FAILED));
     assert!(e.step(&engage()).engaged_now);
 }
+
+#[test]
+fn net_pct_is_throttle_minus_brake() {
+    let c = |throttle_pct, brake_pct| Command {
+        throttle_pct,
+        brake_pct,
+        active: true,
+    };
+    assert_eq!(c(30.0, 0.0).net_pct(), 30.0);
+    assert_eq!(c(0.0, 20.0).net_pct(), -20.0);
+    assert_eq!(c(0.0, 0.0).net_pct(), 0.0);
+}
+
+#[test]
+fn fault_bits_intersect_with_and() {
+    let a = FaultBits::STALE_INPUT | FaultBits::CRC;
+    let b = FaultBits::CRC | FaultBits::BUS_OFF;
+    assert_eq!(a & b, FaultBits::CRC);
+    assert_eq!(a & FaultBits::BUS_DOWN, FaultBits::EMPTY);
+    assert_eq!((a | FaultBits::BRAKE_PEDAL) & FaultBits::FAULTS, a);
+}
+
+#[test]
+fn every_cause_has_its_log_text() {
+    let texts: Vec<String> = [
+        Cause::Armed,
+        Cause::Engage,
+        Cause::Cancel,
+        Cause::BrakePedal,
+        Cause::Faults(FaultBits::STALE_INPUT),
+        Cause::InvalidSetSpeed,
+    ]
+    .iter()
+    .map(ToString::to_string)
+    .collect();
+    assert_eq!(
+        texts,
+        [
+            "armed",
+            "engage request",
+            "cancel request",
+            "brake pedal",
+            "faults STALE_INPUT",
+            "set speed out of range"
+        ]
+    );
+    let states: Vec<String> = [State::Off, State::Standby, State::Active, State::Fault]
+        .iter()
+        .map(ToString::to_string)
+        .collect();
+    assert_eq!(states, ["off", "standby", "active", "fault"]);
+}
+
+#[test]
+fn config_returns_the_validated_config() {
+    let cfg = EnvelopeConfig {
+        safe_brake_pct: 5.0,
+        fault_periods: 7,
+        ..EnvelopeConfig::default()
+    };
+    assert_eq!(env_with(cfg).config(), &cfg);
+}
+
+#[test]
+fn slip_exactly_at_the_threshold_is_grip() {
+    // traction.rs: s <= s0 grips, so drive recovers on that tick and nothing is cut.
+    let mut e = active_at(40.0, 0.0);
+    let out = e.step(&Inputs {
+        slip_ratio: 0.25,
+        ..wanting(40.0, 0.0)
+    });
+    assert!((out.traction_reduction_pct - 50.0).abs() < 1e-9);
+    let at = e.step(&Inputs {
+        slip_ratio: EnvelopeConfig::default().slip_threshold,
+        ..wanting(10.0, 0.0)
+    });
+    // Recovered by 0.005 of full drive; the throttle (20 %) falls toward 10 x 0.505 at the
+    // 1 %/tick down-rate, not at once.
+    assert!((at.traction_reduction_pct - 49.5).abs() < 1e-9);
+    assert!((at.command.throttle_pct - 19.0).abs() < 1e-9);
+}
