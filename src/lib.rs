@@ -14,6 +14,8 @@
 
 pub mod can;
 pub mod daemon;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod imc;
 pub mod lti;
 pub mod offline;

@@ -60,7 +60,7 @@ fn main() -> ExitCode {
 
 fn wire(args: Args) -> anyhow::Result<()> {
     let scenario = Scenario::from_file(&args.scenario)?;
-    let dbc = Dbc::from_file(&args.dbc).map_err(|e| anyhow!("{}: {e}", args.dbc.display()))?;
+    let dbc = Dbc::from_file(&args.dbc).map_err(|e| anyhow!("{}", e.in_file(&args.dbc)))?;
     let mut node = PlantNode::new(&scenario, &dbc)?;
     if args.check {
         println!(

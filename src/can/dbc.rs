@@ -83,6 +83,16 @@ pub enum DbcError {
     },
 }
 
+impl DbcError {
+    /// The error as one line that names `path` once: file errors name it already.
+    pub fn in_file(&self, path: &Path) -> String {
+        match self {
+            DbcError::Io { .. } => self.to_string(),
+            _ => format!("{}: {self}", path.display()),
+        }
+    }
+}
+
 fn position(line: Option<usize>, column: Option<usize>) -> String {
     match (line, column) {
         (Some(l), Some(c)) => format!(" at line {l}, column {c}"),
@@ -93,21 +103,44 @@ fn position(line: Option<usize>, column: Option<usize>) -> String {
 
 impl Dbc {
     /// Reads and compiles a DBC file. UTF-8 is expected; a file that is not UTF-8 is read as
-    /// Windows-1252, the encoding DBC editors commonly write.
+    /// Windows-1252, the encoding DBC editors commonly write. Files over
+    /// [`MAX_DBC_BYTES`](super::file::MAX_DBC_BYTES) are refused before reading.
     pub fn from_file(path: impl AsRef<Path>) -> Result<Dbc, DbcError> {
         let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(|e| DbcError::Io {
+        let io = |reason: String| DbcError::Io {
             path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
-        match std::str::from_utf8(&bytes) {
+            reason,
+        };
+        let bytes =
+            super::file::read_capped(path, super::file::MAX_DBC_BYTES).map_err(|e| io(e.to_string()))?;
+        match Self::from_bytes(&bytes) {
+            Err(DbcError::Io { reason, .. }) => Err(io(reason)),
+            other => other,
+        }
+    }
+
+    /// Compiles a DBC file's bytes, decoded as [`Self::from_file`] does. Refuses binary data
+    /// (control bytes other than tab, line and form feeds) before parsing, as an `Io` error
+    /// with an empty path.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Dbc, DbcError> {
+        let not_text = |reason: String| DbcError::Io {
+            path: String::new(),
+            reason,
+        };
+        if let Some(i) = bytes
+            .iter()
+            .position(|&b| b < 0x20 && !matches!(b, b'\t' | b'\n' | 0x0b | 0x0c | b'\r'))
+        {
+            return Err(not_text(format!(
+                "not a DBC text file (control byte {:#04x} at offset {i})",
+                bytes[i]
+            )));
+        }
+        match std::str::from_utf8(bytes) {
             Ok(text) => Self::parse(text),
-            Err(_) => match can_dbc::decode_cp1252(&bytes) {
+            Err(_) => match can_dbc::decode_cp1252(bytes) {
                 Some(text) => Self::parse(&text),
-                None => Err(DbcError::Io {
-                    path: path.display().to_string(),
-                    reason: "neither UTF-8 nor Windows-1252 text".into(),
-                }),
+                None => Err(not_text("neither UTF-8 nor Windows-1252 text".into())),
             },
         }
     }

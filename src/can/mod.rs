@@ -18,6 +18,7 @@ pub mod codec;
 pub mod contract;
 pub mod crc;
 pub mod dbc;
+pub mod file;
 pub mod log_csv;
 pub mod signal;
 pub mod validity;

@@ -34,8 +34,8 @@ use super::ticker::{self, Ticker};
 /// Why the daemon could not start or had to stop.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
-    /// The DBC file could not be loaded (its error names the file).
-    #[error("{cause}")]
+    /// The DBC file could not be loaded.
+    #[error("{}", cause.in_file(std::path::Path::new(path)))]
     Dbc {
         /// The path.
         path: String,

@@ -58,15 +58,44 @@ where
     load_with_env(path, Some(env.into_iter().collect()), overrides)
 }
 
+/// Largest config file read, bytes (checked before reading).
+pub const MAX_CONFIG_BYTES: u64 = crate::can::file::MAX_TOML_BYTES;
+
 fn load_with_env(
     path: &Path,
     env: Option<config::Map<String, String>>,
     overrides: &Overrides,
 ) -> Result<Config, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
-        path: path.to_owned(),
-        error,
+    let text = crate::can::file::read_capped_to_string(path, MAX_CONFIG_BYTES).map_err(|error| {
+        ConfigError::Read {
+            path: path.to_owned(),
+            error,
+        }
     })?;
+    load_str(&text, path, env, overrides)
+}
+
+/// Like [`load_from`], with the file's text given (`path` only names it in errors): for the
+/// fuzz target, which has no file.
+#[doc(hidden)]
+pub fn load_text<I>(
+    text: &str,
+    path: &Path,
+    env: I,
+    overrides: &Overrides,
+) -> Result<Config, ConfigError>
+where
+    I: IntoIterator<Item = (String, String)>,
+{
+    load_str(text, path, Some(env.into_iter().collect()), overrides)
+}
+
+fn load_str(
+    text: &str,
+    path: &Path,
+    env: Option<config::Map<String, String>>,
+    overrides: &Overrides,
+) -> Result<Config, ConfigError> {
     let file_error = |e: serde_path_to_error::Error<toml::de::Error>| {
         let key = dotted(e.path());
         let inner = e.into_inner();
@@ -82,7 +111,7 @@ fn load_with_env(
         }
     };
     let mut file: ConfigFile =
-        serde_path_to_error::deserialize(toml::Deserializer::new(&text)).map_err(file_error)?;
+        serde_path_to_error::deserialize(toml::Deserializer::new(text)).map_err(file_error)?;
 
     let env_vars = env_overrides(env)?;
     if !env_vars.is_empty() {

@@ -19,7 +19,9 @@ mod validate;
 
 pub use control::ControlConfig;
 pub use error::ConfigError;
-pub use load::{load, load_from, Overrides, DEFAULT_PATH, ENV_PREFIX};
+#[doc(hidden)]
+pub use load::load_text;
+pub use load::{load, load_from, Overrides, DEFAULT_PATH, ENV_PREFIX, MAX_CONFIG_BYTES};
 
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
