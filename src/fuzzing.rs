@@ -26,9 +26,12 @@ use crate::can::crc::frame_crc;
 use crate::can::signal::{MuxRole, SignalRole};
 use crate::can::{Dbc, DecodeError, Frame, LogReader, MessageCodec, RxConfig, RxEvent, RxMonitor};
 
+/// A target's body: arbitrary bytes in, a panic when a property fails.
+pub type Target = fn(&[u8]);
+
 /// The targets by name: the fuzz crate's binaries and the `tests/fixtures/fuzz/<name>/`
 /// folders use these names.
-pub const TARGETS: &[(&str, fn(&[u8]))] = &[
+pub const TARGETS: &[(&str, Target)] = &[
     ("dbc", dbc),
     ("frame_decode", frame_decode),
     ("candump", candump),

@@ -29,11 +29,17 @@ fn every_saved_fuzz_input_passes_its_target() {
     let targets: Vec<&str> = imcd::fuzzing::TARGETS.iter().map(|(n, _)| *n).collect();
     for e in std::fs::read_dir(&root).unwrap() {
         let name = e.unwrap().file_name().into_string().unwrap();
-        assert!(targets.contains(&name.as_str()), "{name}: no such fuzz target");
+        assert!(
+            targets.contains(&name.as_str()),
+            "{name}: no such fuzz target"
+        );
     }
     let fuzz_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/fuzz_targets");
     for t in &targets {
-        assert!(fuzz_dir.join(format!("{t}.rs")).is_file(), "fuzz/fuzz_targets/{t}.rs");
+        assert!(
+            fuzz_dir.join(format!("{t}.rs")).is_file(),
+            "fuzz/fuzz_targets/{t}.rs"
+        );
     }
     println!("{total} saved fuzz inputs replayed");
 }

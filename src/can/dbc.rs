@@ -111,8 +111,8 @@ impl Dbc {
             path: path.display().to_string(),
             reason,
         };
-        let bytes =
-            super::file::read_capped(path, super::file::MAX_DBC_BYTES).map_err(|e| io(e.to_string()))?;
+        let bytes = super::file::read_capped(path, super::file::MAX_DBC_BYTES)
+            .map_err(|e| io(e.to_string()))?;
         match Self::from_bytes(&bytes) {
             Err(DbcError::Io { reason, .. }) => Err(io(reason)),
             other => other,

@@ -6,8 +6,9 @@
 use std::io::{self, Read};
 use std::path::Path;
 
-/// Largest DBC file read, bytes. Vehicle DBCs run to a few MB; 32 MiB leaves room.
-pub const MAX_DBC_BYTES: u64 = 32 << 20;
+/// Largest DBC file read, bytes. Vehicle DBCs run to a few MB; 16 MiB leaves room (and
+/// the parser takes tens of seconds on that much).
+pub const MAX_DBC_BYTES: u64 = 16 << 20;
 /// Largest configuration or scenario file read, bytes. Ours are a few KB.
 pub const MAX_TOML_BYTES: u64 = 1 << 20;
 

@@ -25,7 +25,8 @@ pub struct Args {
 
 /// Runs `imcctl decode`: CSV on stdout, summary on stderr.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let dbc = Dbc::from_file(&args.dbc).map_err(|e| anyhow::anyhow!("DBC {}", e.in_file(&args.dbc)))?;
+    let dbc =
+        Dbc::from_file(&args.dbc).map_err(|e| anyhow::anyhow!("DBC {}", e.in_file(&args.dbc)))?;
     let stdout = io::stdout();
     let mut out = BufWriter::new(stdout.lock());
     let summary = if args.log.as_os_str() == "-" {

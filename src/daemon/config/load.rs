@@ -66,12 +66,13 @@ fn load_with_env(
     env: Option<config::Map<String, String>>,
     overrides: &Overrides,
 ) -> Result<Config, ConfigError> {
-    let text = crate::can::file::read_capped_to_string(path, MAX_CONFIG_BYTES).map_err(|error| {
-        ConfigError::Read {
-            path: path.to_owned(),
-            error,
-        }
-    })?;
+    let text =
+        crate::can::file::read_capped_to_string(path, MAX_CONFIG_BYTES).map_err(|error| {
+            ConfigError::Read {
+                path: path.to_owned(),
+                error,
+            }
+        })?;
     load_str(&text, path, env, overrides)
 }
 

@@ -74,9 +74,9 @@ pub(super) fn from_file(path: &Path) -> Result<Scenario, ScenarioError> {
     let origin = path.display().to_string();
     let text = crate::can::file::read_capped_to_string(path, crate::can::file::MAX_TOML_BYTES)
         .map_err(|e| ScenarioError::Io {
-        path: origin.clone(),
-        reason: e.to_string(),
-    })?;
+            path: origin.clone(),
+            reason: e.to_string(),
+        })?;
     parse(&text, &origin)
 }
 
