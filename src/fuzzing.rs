@@ -136,9 +136,21 @@ fn round_trip(m: &MessageCodec, frame: &Frame, exact: bool) {
     };
     let mask = carried_mask(m, &out);
     if exact {
-        for (i, (a, b)) in frame.data().iter().zip(again.data()).enumerate() {
+        // The bits no signal carries come back as 0, and the CRC, which covers them, is
+        // computed again over what is left.
+        let mut expected = [0u8; 64];
+        for (i, (e, a)) in expected.iter_mut().zip(frame.data()).enumerate() {
+            *e = a & mask[i];
+        }
+        let expected = &mut expected[..frame.len()];
+        if let Some(c) = m.crc_index() {
+            let crc = frame_crc(m.data_id().unwrap_or(0), expected, m.crc_byte);
+            m.signals()[c].insert(expected, u64::from(crc));
+        }
+        assert_eq!(again.len(), frame.len(), "{}: length", m.name());
+        for (i, (a, b)) in expected.iter().zip(again.data()).enumerate() {
             assert_eq!(
-                a & mask[i],
+                *a,
                 *b,
                 "{}: byte {i} re-encodes differently ({:02x?} -> {:02x?})",
                 m.name(),
@@ -152,6 +164,10 @@ fn round_trip(m: &MessageCodec, frame: &Frame, exact: bool) {
         .decode(&again, &mut back)
         .expect("a re-encoded frame decodes");
     assert_eq!(info2.counter, info.counter);
+    if let Some(c) = m.crc_index() {
+        // The CRC was computed again (above); every other value must come back.
+        back[c] = out[c];
+    }
     if exact {
         assert!(
             same(&back, &out),
