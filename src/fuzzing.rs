@@ -23,8 +23,10 @@ use std::sync::OnceLock;
 
 use crate::can::candump::{format_record, parse_line, Line, TimestampPrecision};
 use crate::can::crc::frame_crc;
-use crate::can::signal::{MuxRole, SignalRole};
-use crate::can::{Dbc, DecodeError, Frame, LogReader, MessageCodec, RxConfig, RxEvent, RxMonitor};
+use crate::can::signal::SignalRole;
+use crate::can::{
+    Dbc, DecodeError, DecodeInfo, Frame, LogReader, MessageCodec, RxConfig, RxEvent, RxMonitor,
+};
 
 /// A target's body: arbitrary bytes in, a panic when a property fails.
 pub type Target = fn(&[u8]);
@@ -69,12 +71,12 @@ fn same(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
-/// The payload bits the frame described by `out` carries (selected multiplexed signals,
+/// The payload bits the frame described by `info` carries (selected multiplexed signals,
 /// plain signals, switch, counter and CRC), byte by byte.
-fn carried_mask(m: &MessageCodec, out: &[f64]) -> [u8; 64] {
+fn carried_mask(m: &MessageCodec, info: &DecodeInfo) -> [u8; 64] {
     let mut mask = [0u8; 64];
-    for (s, v) in m.signals().iter().zip(out) {
-        if matches!(s.mux, MuxRole::Multiplexed(_)) && v.is_nan() {
+    for (i, s) in m.signals().iter().enumerate() {
+        if !m.carries(i, info) {
             continue;
         }
         let occ = s.layout.occupancy(s.size, s.byte_order);
@@ -113,11 +115,13 @@ fn round_trip(m: &MessageCodec, frame: &Frame, exact: bool) {
         }
         other => panic!("decode and unpack disagree: {other:?}"),
     }
-    let data_values_ok = m.signals().iter().zip(&out).all(|(s, v)| {
-        s.role != SignalRole::Data
-            || v.is_nan() && matches!(s.mux, MuxRole::Multiplexed(_))
-            || v.is_finite()
-    });
+    // A float signal without a DBC range may carry NaN: the encoder refuses it.
+    let data_values_ok = m
+        .signals()
+        .iter()
+        .zip(&out)
+        .enumerate()
+        .all(|(i, (s, v))| s.role != SignalRole::Data || !m.carries(i, &info) || v.is_finite());
     if info.out_of_range.is_some() || !data_values_ok {
         return;
     }
@@ -134,7 +138,7 @@ fn round_trip(m: &MessageCodec, frame: &Frame, exact: bool) {
             return;
         }
     };
-    let mask = carried_mask(m, &out);
+    let mask = carried_mask(m, &info);
     if exact {
         // The bits no signal carries come back as 0, and the CRC, which covers them, is
         // computed again over what is left.
