@@ -23,7 +23,7 @@ use std::sync::OnceLock;
 
 use crate::can::candump::{format_record, parse_line, Line, TimestampPrecision};
 use crate::can::crc::frame_crc;
-use crate::can::signal::SignalRole;
+use crate::can::signal::{SignalRole, ValueKind};
 use crate::can::{
     Dbc, DecodeError, DecodeInfo, Frame, LogReader, MessageCodec, RxConfig, RxEvent, RxMonitor,
 };
@@ -71,12 +71,23 @@ fn same(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
+/// Equal as numbers, or both NaN: a float field holding -0.0 decodes as 0.0 (the offset is
+/// added), which encodes as +0.0, so float bits are compared as values.
+fn same_value(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len()
+        && a.iter()
+            .zip(b)
+            .all(|(x, y)| x == y || x.is_nan() && y.is_nan())
+}
+
 /// The payload bits the frame described by `info` carries (selected multiplexed signals,
-/// plain signals, switch, counter and CRC), byte by byte.
-fn carried_mask(m: &MessageCodec, info: &DecodeInfo) -> [u8; 64] {
+/// plain signals, switch, counter and CRC), byte by byte: those of the float signals when
+/// `floats`, of the others when not.
+fn carried_mask(m: &MessageCodec, info: &DecodeInfo, floats: bool) -> [u8; 64] {
     let mut mask = [0u8; 64];
     for (i, s) in m.signals().iter().enumerate() {
-        if !m.carries(i, info) {
+        let float = matches!(s.kind, ValueKind::Float32 | ValueKind::Float64);
+        if !m.carries(i, info) || float != floats {
             continue;
         }
         let occ = s.layout.occupancy(s.size, s.byte_order);
@@ -138,13 +149,15 @@ fn round_trip(m: &MessageCodec, frame: &Frame, exact: bool) {
             return;
         }
     };
-    let mask = carried_mask(m, &info);
+    let mask = carried_mask(m, &info, false);
+    let float_mask = carried_mask(m, &info, true);
     if exact {
         // The bits no signal carries come back as 0, and the CRC, which covers them, is
-        // computed again over what is left.
+        // computed again over what is left. Float fields are compared as values (below).
         let mut expected = [0u8; 64];
         for (i, (e, a)) in expected.iter_mut().zip(frame.data()).enumerate() {
-            *e = a & mask[i];
+            let b = again.data().get(i).copied().unwrap_or(0);
+            *e = (a & mask[i]) | (b & float_mask[i]);
         }
         let expected = &mut expected[..frame.len()];
         if let Some(c) = m.crc_index() {
@@ -174,7 +187,7 @@ fn round_trip(m: &MessageCodec, frame: &Frame, exact: bool) {
     }
     if exact {
         assert!(
-            same(&back, &out),
+            same_value(&back, &out),
             "{}: {out:?} decodes back as {back:?}",
             m.name()
         );
