@@ -81,6 +81,12 @@ pub enum DbcError {
         /// The identifier or name.
         what: String,
     },
+    /// The bytes are not DBC text (binary data, an unknown encoding, or too large).
+    #[error("{reason}")]
+    NotText {
+        /// What is wrong.
+        reason: String,
+    },
     /// A file's content is not a usable DBC ([`Dbc::from_file`]: every error names the file
     /// once, so callers add no path of their own).
     #[error("{path}: {error}")]
@@ -102,29 +108,51 @@ fn position(line: Option<usize>, column: Option<usize>) -> String {
 
 impl Dbc {
     /// Reads and compiles a DBC file. UTF-8 is expected; a file that is not UTF-8 is read as
-    /// Windows-1252, the encoding DBC editors commonly write. Every error starts with the path.
+    /// Windows-1252, the encoding DBC editors commonly write. Files over
+    /// [`MAX_DBC_BYTES`](super::file::MAX_DBC_BYTES) are refused before reading. Every error
+    /// names the path once: [`DbcError::Io`] when the file cannot be read (unavailable), else
+    /// [`DbcError::File`] around what is wrong with its content.
     pub fn from_file(path: impl AsRef<Path>) -> Result<Dbc, DbcError> {
         let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(|e| DbcError::Io {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        })?;
-        let parsed = match std::str::from_utf8(&bytes) {
-            Ok(text) => Self::parse(text),
-            Err(_) => match can_dbc::decode_cp1252(&bytes) {
-                Some(text) => Self::parse(&text),
-                None => {
-                    return Err(DbcError::Io {
-                        path: path.display().to_string(),
-                        reason: "neither UTF-8 nor Windows-1252 text".into(),
-                    })
-                }
-            },
+        let parsed = match super::file::read_capped(path, super::file::MAX_DBC_BYTES) {
+            Ok(bytes) => Self::from_bytes(&bytes),
+            // Too large: the file was there and is refused for what it is, not unavailable.
+            Err(e) if e.kind() == std::io::ErrorKind::InvalidData => Err(DbcError::NotText {
+                reason: e.to_string(),
+            }),
+            Err(e) => {
+                return Err(DbcError::Io {
+                    path: path.display().to_string(),
+                    reason: e.to_string(),
+                })
+            }
         };
         parsed.map_err(|e| DbcError::File {
             path: path.display().to_string(),
             error: Box::new(e),
         })
+    }
+
+    /// Compiles a DBC file's bytes, decoded as [`Self::from_file`] does. Refuses binary data
+    /// (control bytes other than tab, line and form feeds) before parsing.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Dbc, DbcError> {
+        let not_text = |reason: String| DbcError::NotText { reason };
+        if let Some(i) = bytes
+            .iter()
+            .position(|&b| b < 0x20 && !matches!(b, b'\t' | b'\n' | 0x0b | 0x0c | b'\r'))
+        {
+            return Err(not_text(format!(
+                "not a DBC text file (control byte {:#04x} at offset {i})",
+                bytes[i]
+            )));
+        }
+        match std::str::from_utf8(bytes) {
+            Ok(text) => Self::parse(text),
+            Err(_) => match can_dbc::decode_cp1252(bytes) {
+                Some(text) => Self::parse(&text),
+                None => Err(not_text("neither UTF-8 nor Windows-1252 text".into())),
+            },
+        }
     }
 
     /// Parses and compiles DBC text.

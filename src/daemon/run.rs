@@ -32,7 +32,7 @@ use super::setup::Prepared;
 /// Why the daemon could not start or had to stop.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
-    /// The DBC file could not be loaded (its error names the file).
+    /// The DBC file could not be loaded.
     #[error("{cause}")]
     Dbc {
         /// The path.
