@@ -4,6 +4,7 @@
 
 pub mod compare;
 pub mod log_trace;
+pub mod monitor;
 pub mod plot;
 pub mod replay;
 pub mod summary;
