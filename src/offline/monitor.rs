@@ -238,7 +238,11 @@ impl Monitor {
             None => out.push_str("status       none received\n"),
             Some(s) => {
                 let state = state_name(s.state);
-                let _ = writeln!(out, "state        {state} (status {:.3} s ago)", age(s.t_ns));
+                let _ = writeln!(
+                    out,
+                    "state        {state} (status {:.3} s ago)",
+                    age(s.t_ns)
+                );
             }
         }
         let speed = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2} m/s"));

@@ -136,7 +136,10 @@ fn brake_faults_a_stale_and_a_crc_bad_message_are_shown() {
     }
     m.observe(&at(actuator(&dbc, 0.0, 30.0), T0 + 110 * MS));
     let faults = FaultBits::STALE_INPUT | FaultBits::CRC;
-    m.observe(&at(status(&dbc, 3, faults.bits(), -1.5, 6350.0), T0 + 115 * MS));
+    m.observe(&at(
+        status(&dbc, 3, faults.bits(), -1.5, 6350.0),
+        T0 + 115 * MS,
+    ));
     let text = m.render(T0 + 121 * MS);
     let expected = "\
 state        fault (status 0.006 s ago)
@@ -163,7 +166,10 @@ fn nothing_received_renders_placeholders_and_never_seen() {
     assert!(!m.complete());
     let text = m.render(T0);
     assert!(text.starts_with("status       none received\n"), "{text}");
-    assert!(text.contains("CRUISE_CMD                 -  no       never seen"), "{text}");
+    assert!(
+        text.contains("CRUISE_CMD                 -  no       never seen"),
+        "{text}"
+    );
     assert!(text.contains("faults       -\n"), "{text}");
 }
 

@@ -10,6 +10,7 @@ mod decode;
 mod design;
 mod fig42;
 mod files;
+mod monitor;
 mod plot;
 mod replay;
 mod sim;
@@ -19,7 +20,7 @@ mod summary;
 #[command(
     name = "imcctl",
     version,
-    about = "imcd offline tool: design, sim, plot, replay, decode"
+    about = "imcd offline tool: design, sim, plot, replay, decode, monitor"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -44,6 +45,8 @@ enum Command {
     Compare(compare::Args),
     /// Print a candump log's frames decoded through a DBC, as CSV on stdout.
     Decode(decode::Args),
+    /// Watch a running imcd on the bus, read-only: state, speeds, command, faults, inputs.
+    Monitor(monitor::Args),
     /// Write the man pages and shell completions into DIR (for scripts/package).
     #[command(hide = true)]
     GenerateDocs {
@@ -72,6 +75,7 @@ fn main() {
         Command::Summary(a) => summary::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Decode(a) => decode::run(a).map(|()| 0),
+        Command::Monitor(a) => monitor::run(a),
         Command::GenerateDocs { dir } => {
             docs::generate(<Cli as clap::CommandFactory>::command(), &dir).map(|()| 0)
         }
