@@ -18,6 +18,7 @@ mod daemon;
 mod down_up;
 mod errors;
 mod filters;
+mod monitor;
 mod plant;
 #[path = "../plant_support/mod.rs"]
 mod plant_support;
