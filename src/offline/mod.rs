@@ -5,6 +5,7 @@
 pub mod compare;
 pub mod fault_check;
 pub mod log_trace;
+pub mod monitor;
 pub mod plot;
 pub mod replay;
 pub mod summary;
