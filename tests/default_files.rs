@@ -44,7 +44,11 @@ impl Install {
         std::fs::create_dir_all(prefix.join("bin")).unwrap();
         std::fs::create_dir_all(prefix.join("share/imcd")).unwrap();
         for (name, built) in programs {
-            std::fs::copy(built, prefix.join("bin").join(name)).unwrap();
+            // Copied by a child `cp`, not std::fs::copy: a test thread forking at the same time
+            // would inherit our write descriptor and the exec would fail "Text file busy".
+            let to = prefix.join("bin").join(name);
+            let ok = Command::new("cp").arg(built).arg(&to).status().unwrap();
+            assert!(ok.success(), "cp {built} {}", to.display());
         }
         Install { _dir: dir, prefix }
     }

@@ -15,7 +15,8 @@
 //!
 //! The safety envelope's rate limits are opened wide here so that they are not a difference.
 
-use std::process::{Child, Command, Stdio};
+use super::support::{release, Kill};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use imcd::can::Dbc;
@@ -26,33 +27,7 @@ use imcd::offline::log_trace::{load_log, LogNames};
 use imcd::offline::summary::{summarise, Marks};
 use imcd::plant::scenario::Scenario;
 
-struct Kill(Child);
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
-
-/// A release binary: the emulated CPU runs debug builds too slowly for 100 Hz real time. It is
-/// in the `release` folder of the target directory this test was built in (which is wherever
-/// CARGO_TARGET_DIR or build.target-dir put it, not necessarily ./target).
-fn release(name: &str) -> std::path::PathBuf {
-    // CARGO_BIN_EXE_imcd is TARGET_DIR/PROFILE/imcd for the profile of this build.
-    let target_dir = std::path::Path::new(env!("CARGO_BIN_EXE_imcd"))
-        .parent()
-        .and_then(|profile| profile.parent())
-        .expect("the built imcd is in TARGET_DIR/PROFILE");
-    let p = target_dir.join("release").join(name);
-    assert!(
-        p.is_file(),
-        "{} missing: build it first (cargo build --release --bins; scripts/test does)",
-        p.display()
-    );
-    p
-}
 
 fn env() -> Vec<(String, String)> {
     [

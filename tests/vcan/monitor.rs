@@ -9,33 +9,11 @@
 //! snapshots until one shows every consumed message valid in the active state, within 60 s,
 //! and fails with all snapshots printed otherwise.
 
-use std::process::{Child, Command, Output, Stdio};
+use super::support::{release, Kill};
+use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-struct Kill(Child);
-impl Drop for Kill {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
-
-/// A release binary next to this build's target directory (see closed_loop.rs).
-fn release(name: &str) -> std::path::PathBuf {
-    let target_dir = std::path::Path::new(env!("CARGO_BIN_EXE_imcd"))
-        .parent()
-        .and_then(|profile| profile.parent())
-        .expect("the built imcd is in TARGET_DIR/PROFILE");
-    let p = target_dir.join("release").join(name);
-    assert!(
-        p.is_file(),
-        "{} missing: build it first (cargo build --release --bins; scripts/test does)",
-        p.display()
-    );
-    p
-}
 
 fn monitor_once(timeout_s: &str) -> Output {
     Command::new(release("imcctl"))

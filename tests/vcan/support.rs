@@ -192,3 +192,31 @@ impl Drop for Candump {
         let _ = self.child.wait();
     }
 }
+
+/// Kills and reaps a spawned program when dropped, so a failing test leaves nothing running.
+pub struct Kill(pub Child);
+
+impl Drop for Kill {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// A release binary: the emulated CPU runs debug builds too slowly for 100 Hz real time. It is
+/// in the `release` folder of the target directory this test was built in (which is wherever
+/// CARGO_TARGET_DIR or build.target-dir put it, not necessarily ./target).
+pub fn release(name: &str) -> std::path::PathBuf {
+    // CARGO_BIN_EXE_imcd is TARGET_DIR/PROFILE/imcd for the profile of this build.
+    let target_dir = std::path::Path::new(env!("CARGO_BIN_EXE_imcd"))
+        .parent()
+        .and_then(|profile| profile.parent())
+        .expect("the built imcd is in TARGET_DIR/PROFILE");
+    let p = target_dir.join("release").join(name);
+    assert!(
+        p.is_file(),
+        "{} missing: build it first (cargo build --release --bins; scripts/test does)",
+        p.display()
+    );
+    p
+}
