@@ -675,9 +675,14 @@ pub struct Expect {
     /// A fresh engage request was made: imcd must stay out of Active before it, and be
     /// Active again after it.
     pub fresh_engage: bool,
-    /// Braking at the onset, the brake must fall by at most this much per frame (a release
-    /// ramp), and the last frame must be the safe command.
+    /// Braking at the onset, the brake must fall by at most this much per frame (the brake
+    /// rate times the period; a release ramp, not a jump), and the last frame must be the
+    /// safe command.
     pub ramp_max_fall_pct: Option<f64>,
+    /// The envelope's release: linear over this many frames (`safety.fault_periods`), never
+    /// slower than the brake rate; so a fall of the onset's brake over `ramp_frames` per frame
+    /// is a ramp too. 0 or 1: only the rate counts.
+    pub ramp_frames: u32,
     /// The fault may also be ridden out: no safe command, no fault bit and imcd active
     /// throughout passes too (isolated losses, error-passive, foreign traffic).
     pub tolerate: bool,
@@ -727,7 +732,13 @@ pub fn verdict(r: &CaseResult, measured_ms: Option<f64>, e: &Expect) -> Result<(
             why.push("did not re-engage on a fresh request".into());
         }
     }
-    if let Some(max) = e.ramp_max_fall_pct {
+    if let Some(rate_step) = e.ramp_max_fall_pct {
+        let linear = if e.ramp_frames > 1 {
+            r.brake_at_onset_pct / f64::from(e.ramp_frames)
+        } else {
+            0.0
+        };
+        let max = rate_step.max(linear);
         if r.brake_at_onset_pct <= 0.0 {
             why.push("not braking when the fault began".into());
         }
@@ -796,12 +807,43 @@ mod verdict_tests {
     }
 
     #[test]
+    fn the_envelopes_linear_release_is_a_ramp_and_a_jump_is_not() {
+        // Braking 16.3 % at SIGTERM; the envelope releases over fault_periods = 3 frames.
+        let e = Expect {
+            bound_ms: 80.0,
+            ramp_max_fall_pct: Some(2.0),
+            ramp_frames: 3,
+            ..Expect::default()
+        };
+        let linear = CaseResult {
+            fault_bits: 0,
+            brake_at_onset_pct: 16.3,
+            max_brake_fall_pct: 16.3 / 3.0,
+            ..good()
+        };
+        assert_eq!(verdict(&linear, Some(20.0), &e), Ok(()));
+        let jump = CaseResult {
+            max_brake_fall_pct: 16.3,
+            ..linear.clone()
+        };
+        let why = verdict(&jump, Some(20.0), &e).unwrap_err();
+        assert!(why[0].contains("brake fell 16.30 %"), "{why:?}");
+        // With only the rate allowed, the linear release is too fast.
+        let rate_only = Expect {
+            ramp_frames: 1,
+            ..e.clone()
+        };
+        assert!(verdict(&linear, Some(20.0), &rate_only).is_err());
+    }
+
+    #[test]
     fn each_failure_is_named() {
         let e = Expect {
             bound_ms: 80.0,
             bits_any: fault::STALE_INPUT,
             fresh_engage: true,
             ramp_max_fall_pct: Some(2.0),
+            ramp_frames: 1,
             tolerate: false,
         };
         assert_eq!(verdict(&good(), Some(40.0), &e), Ok(()));

@@ -68,6 +68,10 @@ pub struct Args {
     /// frame must be the safe command.
     #[arg(long)]
     ramp_max_fall_pct: Option<f64>,
+    /// The envelope's release takes this many frames (`safety.fault_periods`): a fall of the
+    /// onset's brake divided by it per frame is a ramp too.
+    #[arg(long, default_value_t = 1)]
+    ramp_frames: u32,
     /// Riding the fault out (never safe, no fault bit, active throughout) passes too.
     #[arg(long)]
     tolerate: bool,
@@ -171,6 +175,7 @@ pub fn run(a: Args) -> anyhow::Result<i32> {
         bits_any,
         fresh_engage: engage_at_ns.is_some(),
         ramp_max_fall_pct: a.ramp_max_fall_pct,
+        ramp_frames: a.ramp_frames,
         tolerate: a.tolerate,
     };
     let v = verdict(&r, measured_ms, &e);
