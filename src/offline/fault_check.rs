@@ -81,6 +81,9 @@ pub struct CaseResult {
     /// The largest fall of BRAKE_PCT between consecutive ACTUATOR_CMD frames from the onset
     /// on (a release ramp keeps it at the rate limit times the period).
     pub max_brake_fall_pct: f64,
+    /// The largest BRAKE_PCT from the onset on: the loop may still raise the brake for a
+    /// frame before it sees the stop, and the release starts from there.
+    pub peak_brake_after_onset_pct: f64,
     /// Frames in the log (all identifiers).
     pub frames: u64,
 }
@@ -230,6 +233,7 @@ pub fn check_log(
                 if let Some(b) = last_brake {
                     r.max_brake_fall_pct = r.max_brake_fall_pct.max(b - v[i_brk]);
                 }
+                r.peak_brake_after_onset_pct = r.peak_brake_after_onset_pct.max(v[i_brk]);
             }
             last_brake = Some(v[i_brk]);
             r.last_cmd_ns = Some(t);
@@ -665,6 +669,9 @@ mod tests {
     }
 }
 
+/// BRAKE_PCT's resolution in the shipped DBC (`dbc/imcd.dbc`: 0.01 %).
+const BRAKE_PCT_RESOLUTION: f64 = 0.01;
+
 /// What a case must show to pass.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Expect {
@@ -734,11 +741,13 @@ pub fn verdict(r: &CaseResult, measured_ms: Option<f64>, e: &Expect) -> Result<(
     }
     if let Some(rate_step) = e.ramp_max_fall_pct {
         let linear = if e.ramp_frames > 1 {
-            r.brake_at_onset_pct / f64::from(e.ramp_frames)
+            r.brake_at_onset_pct.max(r.peak_brake_after_onset_pct) / f64::from(e.ramp_frames)
         } else {
             0.0
         };
-        let max = rate_step.max(linear);
+        // Each BRAKE_PCT on the bus is rounded to its resolution, so a difference of two may
+        // exceed the envelope's step by one raw unit.
+        let max = rate_step.max(linear) + BRAKE_PCT_RESOLUTION;
         if r.brake_at_onset_pct <= 0.0 {
             why.push("not braking when the fault began".into());
         }
@@ -828,6 +837,15 @@ mod verdict_tests {
         };
         let why = verdict(&jump, Some(20.0), &e).unwrap_err();
         assert!(why[0].contains("brake fell 16.30 %"), "{why:?}");
+        // Recorded on the bus: 16.2 % at the onset, the loop raised it to 16.23 % for a frame
+        // before it saw the stop, then released by 16.23 / 3 = 5.41 % a frame (rounded).
+        let raised = CaseResult {
+            brake_at_onset_pct: 16.2,
+            peak_brake_after_onset_pct: 16.23,
+            max_brake_fall_pct: 5.41,
+            ..linear.clone()
+        };
+        assert_eq!(verdict(&raised, Some(20.0), &e), Ok(()));
         // With only the rate allowed, the linear release is too fast.
         let rate_only = Expect {
             ramp_frames: 1,
