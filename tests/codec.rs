@@ -2,7 +2,8 @@
 //! values, and detection (and counting) of corrupted, repeated, mis-sized and stale frames.
 
 use imcd::can::{
-    DecodeError, EncodeError, Frame, MessageCodec, RxConfig, RxEvent, RxMonitor, SignalRole,
+    DecodeError, EncodeError, Frame, FrameKind, MessageCodec, RxConfig, RxEvent, RxMonitor,
+    SignalRole,
 };
 use proptest::prelude::*;
 
@@ -165,6 +166,45 @@ fn raw_field_limits_are_refused_even_inside_the_dbc_range() {
             assert_eq!((signal.as_str(), hi), ("X", 255.0))
         }
         other => panic!("{other:?}"),
+    }
+}
+
+/// The frame kind follows the DBC length: up to 8 bytes a classic data frame (the bus
+/// contract's messages are all classic, and a classic node drops an FD frame), beyond 8 an FD
+/// frame with bit-rate switch.
+#[test]
+fn encoded_frames_are_classic_up_to_8_bytes_and_fd_beyond() {
+    for (len, want_fd) in [(1u8, false), (7, false), (8, false), (12, true), (64, true)] {
+        let text = format!(
+            "VERSION \"\"\nNS_ :\nBS_:\nBU_: A\nBO_ 1 M: {len} A\n SG_ X : 0|8@1+ (1,0) [0|255] \"\" A\n"
+        );
+        let dbc = imcd::can::Dbc::parse(&text).expect("parse");
+        let f = dbc
+            .message("M")
+            .expect("M")
+            .encode(&[7.0], 0)
+            .expect("encode");
+        assert_eq!(f.len(), usize::from(len), "length {len}");
+        let kind = f.kind();
+        if want_fd {
+            assert!(
+                matches!(
+                    kind,
+                    FrameKind::Fd {
+                        brs: true,
+                        esi: false
+                    }
+                ),
+                "length {len}: {kind:?}"
+            );
+        } else {
+            assert!(matches!(kind, FrameKind::Data), "length {len}: {kind:?}");
+        }
+    }
+    for m in dbc().messages() {
+        let values = values_from_fractions(m, &vec![0.0; m.signals().len()]);
+        let f = m.encode(&values, 0).expect("the lower range edges encode");
+        assert!(matches!(f.kind(), FrameKind::Data), "{}", m.name());
     }
 }
 

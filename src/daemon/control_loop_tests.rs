@@ -147,6 +147,7 @@ fn an_actuator_encode_failure_is_a_config_fault_with_the_safe_command() {
     let mut r = rig();
     narrow_throttle(&mut r.lp);
     r.engage(SPEED_MPS + 5.0);
+    assert_eq!(r.lp.actuator_encode_failures(), 0, "nothing failed yet");
     // The controller asks for ever more throttle (the vehicle does not move); the envelope's
     // rate limit passes 10 % after about 20 ticks.
     let mut failed_at = None;
@@ -187,7 +188,9 @@ fn an_actuator_encode_failure_is_a_config_fault_with_the_safe_command() {
         .collect();
     assert_eq!(counters[1], (counters[0] + 1.0) % 16.0, "{counters:?}");
     assert_eq!(counters[2], (counters[1] + 1.0) % 16.0, "{counters:?}");
-    assert!(r.lp.actuator_encode_failures() >= 1);
+    // Exactly one: from the next tick the supervisor is in Fault and sends the safe command,
+    // which encodes.
+    assert_eq!(r.lp.actuator_encode_failures(), 1);
     // A fault that never clears: re-engaging is refused.
     r.request = signals::request::NONE;
     for _ in 0..20 {
@@ -208,6 +211,7 @@ fn a_status_encode_failure_sends_no_frame_in_its_place() {
     r.lp.status.codec.signals[i].range = Some((-100.0, 100.0));
     r.engage(SPEED_MPS + 15.0);
     let status_id = r.dbc.message("IMCD_STATUS").expect("status").id();
+    let failures_before = r.lp.status_encode_failures();
     let mut seen = 0;
     for _ in 0..100 {
         let out = r.step();
@@ -225,6 +229,6 @@ fn a_status_encode_failure_sends_no_frame_in_its_place() {
         seen, 0,
         "no status frame while SPEED_ERROR cannot be encoded"
     );
-    // One per 100 ms status period of the 100 ticks (and any during the engagement).
-    assert!(r.lp.status_encode_failures() >= 10);
+    // One per 100 ms status period: 10 in the 100 ticks of 10 ms.
+    assert_eq!(r.lp.status_encode_failures() - failures_before, 10);
 }
