@@ -296,7 +296,7 @@ impl Engaged {
         let cfg = shipped();
         let prepared = prepare(&cfg).unwrap();
         let s = Senders::new();
-        let lp = ControlLoop::new(&s.dbc, &prepared.design, &prepared.setup).unwrap();
+        let lp = ControlLoop::new(&s.dbc, &prepared.structures, &prepared.setup).unwrap();
         let mut e = Engaged { lp, s, k: 0 };
         for _ in 0..30 {
             e.tick(&[], LoopHealth::OK);

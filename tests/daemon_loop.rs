@@ -144,7 +144,7 @@ fn engage_and_track(which: &str, tol_mps: f64) {
     // controller first computes on the tick after the engage tick, so loop tick e.k + 1 + j is
     // simulation sample j.
     let (sim, figs) = simulate(
-        &b.prepared.design,
+        b.prepared.design(),
         &Scenario {
             duration_s,
             setpoint: 1.0,

@@ -55,7 +55,7 @@ fn a_tick_allocates_nothing() {
     .unwrap();
     let prepared = prepare(&cfg).unwrap();
     let dbc = Dbc::from_file(format!("{root}/dbc/imcd.dbc")).unwrap();
-    let mut lp = ControlLoop::new(&dbc, &prepared.design, &prepared.setup).unwrap();
+    let mut lp = ControlLoop::new(&dbc, &prepared.structures, &prepared.setup).unwrap();
     let period = cfg.run_loop.period_ns();
 
     // Every frame of the script, encoded before counting starts.

@@ -65,7 +65,7 @@ fn setup() -> Setup {
     .expect("shipped config");
     let prepared = prepare(&cfg).expect("shipped design");
     let dbc = Dbc::from_file(format!("{root}/dbc/imcd.dbc")).expect("dbc");
-    let lp = ControlLoop::new(&dbc, &prepared.design, &prepared.setup).expect("loop");
+    let lp = ControlLoop::new(&dbc, &prepared.structures, &prepared.setup).expect("loop");
     Setup { cfg, dbc, lp }
 }
 

@@ -137,7 +137,7 @@ fn a_dbc_range_narrower_than_a_configured_limit_is_refused() {
 }
 
 #[test]
-fn a_dbc_that_cannot_carry_every_supervisor_state_or_fault_bit_is_refused() {
+fn a_dbc_that_cannot_carry_every_supervisor_state_fault_bit_or_structure_is_refused() {
     let state = edited(&[(
         "SG_ STATE : 12|2@1+ (1,0) [0|3]",
         "SG_ STATE : 12|2@1+ (1,0) [0|2]",
@@ -148,16 +148,26 @@ fn a_dbc_that_cannot_carry_every_supervisor_state_or_fault_bit_is_refused() {
         &[],
         &["bus.messages.status", "IMCD_STATUS", "STATE", "3"],
     );
+    // 4095 held every bit before STRUCTURE_REFUSED (bit 12): a DBC from then must be refused.
     let bits = edited(&[(
+        "SG_ FAULT_BITS : 16|16@1+ (1,0) [0|8191]",
         "SG_ FAULT_BITS : 16|16@1+ (1,0) [0|4095]",
-        "SG_ FAULT_BITS : 16|16@1+ (1,0) [0|2047]",
     )]);
-    // 2047 held every bit before SEND_FAILED (bit 11): a DBC from then must be refused.
     refused(
-        "FAULT_BITS [0|2047]",
+        "FAULT_BITS [0|4095]",
         &bits,
         &[],
-        &["IMCD_STATUS", "FAULT_BITS", "4095"],
+        &["IMCD_STATUS", "FAULT_BITS", "8191"],
+    );
+    let structure = edited(&[(
+        "SG_ ACTIVE_STRUCTURE : 14|2@1+ (1,0) [0|2]",
+        "SG_ ACTIVE_STRUCTURE : 14|2@1+ (1,0) [0|1]",
+    )]);
+    refused(
+        "ACTIVE_STRUCTURE [0|1]",
+        &structure,
+        &[],
+        &["bus.messages.status", "ACTIVE_STRUCTURE", "2"],
     );
     let active = edited(&[(
         "SG_ ACTIVE : 12|1@1+ (1,0) [0|1]",

@@ -7,6 +7,7 @@ use anyhow::Context;
 use clap::Parser;
 use imcd::daemon::config::{self, ConfigError, Overrides};
 use imcd::daemon::{check, exit, logging, run, setup};
+use imcd::imc::Structure;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -91,18 +92,24 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
     let _log =
         logging::init(cfg.telemetry.log_format, cli.verbose).context("cannot start logging")?;
-    if !prepared.report.validation.stable {
-        tracing::error!(
-            "RUNNING AN UNSTABLE DESIGN (control.allow_unstable): {}",
-            prepared.report.validation.verdict
-        );
-    }
-    if !prepared.report.validation.noise_ok {
-        tracing::error!(
-            "RUNNING A DESIGN ABOVE THE NOISE LIMIT (control.allow_high_noise): noise amplification {:.3} > 20, {:.3} plant units of command per m/s of speed noise",
-            prepared.report.validation.noise_amplification,
-            prepared.report.validation.noise_gain_peak
-        );
+    for s in [Structure::OneDof, Structure::TwoDof] {
+        let Ok(d) = prepared.structures.get(s) else {
+            continue;
+        };
+        let v = &d.report.validation;
+        if !v.stable {
+            tracing::error!(
+                "RUNNING AN UNSTABLE DESIGN (control.allow_unstable) for {s}: {}",
+                v.verdict
+            );
+        }
+        if !v.noise_ok {
+            tracing::error!(
+                "RUNNING A DESIGN ABOVE THE NOISE LIMIT (control.allow_high_noise) for {s}: noise amplification {:.3} > 20, {:.3} plant units of command per m/s of speed noise",
+                v.noise_amplification,
+                v.noise_gain_peak
+            );
+        }
     }
     if imcd::daemon::shutdown::requested() {
         tracing::info!("stop requested during start-up; nothing was sent");

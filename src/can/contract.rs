@@ -55,10 +55,12 @@ pub mod fault {
     pub const CONTROLLER: u16 = 1 << 10;
     /// imcd's frames were all dropped on send for too long.
     pub const SEND_FAILED: u16 = 1 << 11;
-    /// Every defined bit (bits 12..15 are reserved, sent as 0).
-    pub const ALL: u16 = 0x0FFF;
+    /// An engage request named a structure with no valid design (an event, not a fault).
+    pub const STRUCTURE_REFUSED: u16 = 1 << 12;
+    /// Every defined bit (bits 13..15 are reserved, sent as 0).
+    pub const ALL: u16 = 0x1FFF;
     /// Bit names in bit order, as the DBC comment gives them.
-    pub const NAMES: [&str; 12] = [
+    pub const NAMES: [&str; 13] = [
         "STALE_INPUT",
         "CRC",
         "COUNTER",
@@ -71,6 +73,7 @@ pub mod fault {
         "CONFIG",
         "CONTROLLER",
         "SEND_FAILED",
+        "STRUCTURE_REFUSED",
     ];
 }
 
@@ -169,6 +172,8 @@ pub mod signal {
     pub const LOOP_LATENESS_US: &str = "LOOP_LATENESS_US";
     /// IMCD_STATUS: drive cut by traction control, %.
     pub const TRACTION_REDUCTION_PCT: &str = "TRACTION_REDUCTION_PCT";
+    /// IMCD_STATUS: the structure in control, see [`super::active_structure`].
+    pub const ACTIVE_STRUCTURE: &str = "ACTIVE_STRUCTURE";
 }
 
 /// `CRUISE_CMD.STRUCTURE` raw values.
@@ -177,6 +182,17 @@ pub mod structure {
     pub const ONE_DOF: u8 = 0;
     /// Two-degree-of-freedom IMC.
     pub const TWO_DOF: u8 = 1;
+}
+
+/// `IMCD_STATUS.ACTIVE_STRUCTURE` raw values: `CRUISE_CMD.STRUCTURE` + 1, so that 0 (what a
+/// frame with the bits unset says) is "none".
+pub mod active_structure {
+    /// Not Active: no controller is running.
+    pub const NONE: u8 = 0;
+    /// One-degree-of-freedom IMC in control.
+    pub const ONE_DOF: u8 = 1;
+    /// Two-degree-of-freedom IMC in control.
+    pub const TWO_DOF: u8 = 2;
 }
 
 #[cfg(test)]
@@ -235,6 +251,7 @@ mod tests {
             fault::CONFIG,
             fault::CONTROLLER,
             fault::SEND_FAILED,
+            fault::STRUCTURE_REFUSED,
         ];
         assert_eq!(bits.iter().fold(0, |a, b| a | b), fault::ALL);
         let cruise = dbc.message(message::CRUISE_CMD).expect("cruise");
@@ -245,5 +262,14 @@ mod tests {
         let s = sig(cruise, "STRUCTURE");
         assert_eq!(s.value_name(i64::from(structure::ONE_DOF)), Some("1-DOF"));
         assert_eq!(s.value_name(i64::from(structure::TWO_DOF)), Some("2-DOF"));
+        let a = sig(st, "ACTIVE_STRUCTURE");
+        for (v, n) in [
+            (active_structure::NONE, "none"),
+            (active_structure::ONE_DOF, "1-DOF"),
+            (active_structure::TWO_DOF, "2-DOF"),
+        ] {
+            assert_eq!(a.value_name(i64::from(v)), Some(n));
+        }
+        assert_eq!(a.range(), Some((0.0, 2.0)));
     }
 }

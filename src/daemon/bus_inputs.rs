@@ -183,6 +183,9 @@ pub struct Snapshot {
     pub validity: InputValidity,
     /// A fresh engage (or set-speed) request with its set speed, m/s, since the last tick.
     pub engage_request: Option<f64>,
+    /// The CRUISE_CMD.STRUCTURE of the frame that made that request (None without a request,
+    /// or when the DBC's cruise message has no STRUCTURE signal).
+    pub engage_structure: Option<f64>,
     /// The driver asks to cancel: the latest good cruise frame says CANCEL (while the stream
     /// is valid), or a CRC-good cruise frame said so since the last tick.
     pub cancel_request: bool,
@@ -207,10 +210,14 @@ pub struct BusInputs {
     i_brake: usize,
     i_request: usize,
     i_set: usize,
+    /// CRUISE_CMD.STRUCTURE, optional: without it every engage uses `control.structure`.
+    i_structure: Option<usize>,
     /// REQUEST of the previous good cruise frame; NaN before the first one.
     prev_request: f64,
     prev_set: f64,
     pending_engage: Option<f64>,
+    /// STRUCTURE of the frame that set `pending_engage`.
+    pending_structure: Option<f64>,
     /// A CRC-good cruise frame said CANCEL since the last snapshot.
     pending_cancel: bool,
     /// A CRC-good dynamics frame said the brake is pressed since the last snapshot.
@@ -240,6 +247,7 @@ impl BusInputs {
             i_brake: dynamics.index(signals::BRAKE_PRESSED)?,
             i_request: cruise.index(signals::REQUEST)?,
             i_set: cruise.index(signals::SET_SPEED)?,
+            i_structure: cruise.index(signals::STRUCTURE).ok(),
             actuator_id: (act.id(), act.is_extended()),
             speed_source: setup.speed_source,
             wheels,
@@ -250,6 +258,7 @@ impl BusInputs {
             prev_request: f64::NAN,
             prev_set: f64::NAN,
             pending_engage: None,
+            pending_structure: None,
             pending_cancel: false,
             pending_brake: false,
             foreign: false,
@@ -318,6 +327,7 @@ impl BusInputs {
             && (self.prev_request != signals::request::ENGAGE || set != self.prev_set);
         if edge {
             self.pending_engage = Some(set);
+            self.pending_structure = self.i_structure.map(|i| self.cruise.values[i]);
         }
         self.prev_request = req;
         self.prev_set = set;
@@ -358,6 +368,7 @@ impl BusInputs {
             brake_pedal: brake_edge || d[self.i_brake] >= 0.5,
             validity,
             engage_request: self.pending_engage.take(),
+            engage_structure: self.pending_structure.take(),
             cancel_request: cancel_edge
                 || (cruise_valid && self.cruise.values[self.i_request] == signals::request::CANCEL),
             set_speed_mps: self.cruise.values[self.i_set],
@@ -373,6 +384,12 @@ impl BusInputs {
             *self.cruise.monitor.stats(),
             self.foreign_frames,
         )
+    }
+
+    /// True when the DBC's cruise message carries STRUCTURE (else every engage uses the
+    /// configured structure).
+    pub fn has_structure(&self) -> bool {
+        self.i_structure.is_some()
     }
 
     /// True when the frame is the one the frame-triggered loop steps on (the speed source's).

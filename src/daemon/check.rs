@@ -1,33 +1,51 @@
 //! What `imcd --check-config` prints.
 
+use crate::imc::Structure;
+
 use super::config::Config;
 use super::setup::Prepared;
+use super::structures;
 
-/// The `--check-config` report: the effective configuration as TOML, then the design report
-/// (models, Q, Q_D, noise amplification, closed-loop validation with the configured plant in
-/// the loop, and the simulated thesis scenario), each report line as a TOML comment so the
-/// whole output still loads as a config.
+/// The `--check-config` report: the effective configuration as TOML, then the design report of
+/// the configured structure (models, Q, Q_D, noise amplification, closed-loop validation with
+/// the configured plant in the loop, and the simulated thesis scenario) and the verdict on the
+/// other structure, each report line as a TOML comment so the whole output still loads as a
+/// config.
 pub fn check_config_report(config: &Config, prepared: &Prepared) -> String {
     let mut out = config.to_toml();
     out.push_str("\n# ---- design report (imcctl design gives the same) ----\n");
-    for line in prepared.report.to_string().lines() {
+    for line in prepared.report().to_string().lines() {
         out.push_str("# ");
         out.push_str(line);
         out.push('\n');
+    }
+    let set = &prepared.structures;
+    let other = structures::other(set.configured());
+    match set.get(other) {
+        Ok(d) => out.push_str(&format!(
+            "# ---- structure {other} (chosen per engagement by CRUISE_CMD.STRUCTURE): available ----\n# {}\n",
+            d.report.validation.verdict
+        )),
+        Err(why) => out.push_str(&format!(
+            "# ---- structure {other} (chosen per engagement by CRUISE_CMD.STRUCTURE): UNAVAILABLE, engage requests for it are refused ----\n# {why}\n"
+        )),
     }
     for name in &config.bus.unprotected_messages {
         out.push_str(&format!(
             "# WARNING: bus.unprotected_messages: {name} may run without alive counter or CRC checks (imcd warns at start for each one the DBC lacks)\n"
         ));
     }
-    if !prepared.report.validation.stable {
-        out.push_str("# WARNING: UNSTABLE design, allowed by control.allow_unstable: bench experiments only\n");
-    }
-    if !prepared.report.validation.noise_ok {
-        out.push_str(&format!(
-            "# WARNING: noise amplification {:.3} above the thesis's limit of 20, allowed by control.allow_high_noise\n",
-            prepared.report.validation.noise_amplification
-        ));
+    for s in [Structure::OneDof, Structure::TwoDof] {
+        let Ok(d) = set.get(s) else { continue };
+        if !d.report.validation.stable {
+            out.push_str(&format!("# WARNING: {s}: UNSTABLE design, allowed by control.allow_unstable: bench experiments only\n"));
+        }
+        if !d.report.validation.noise_ok {
+            out.push_str(&format!(
+                "# WARNING: {s}: noise amplification {:.3} above the thesis's limit of 20, allowed by control.allow_high_noise\n",
+                d.report.validation.noise_amplification
+            ));
+        }
     }
     out
 }

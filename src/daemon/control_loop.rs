@@ -5,18 +5,21 @@
 //!
 //! Per tick:
 //! 1. [`BusInputs::snapshot`]: latest good values, validity, request edges.
-//! 2. While Active, the controller computes a command in deviation form around the engagement
+//! 2. While Active, the running structure's controller computes a command in deviation form around the engagement
 //!    point (speed y0, effort u0) toward the set speed the envelope accepted (as of the previous
 //!    tick: a set-speed change takes effect one period later); otherwise it is not stepped. The
 //!    cruise frame's SET_SPEED itself is never the target: a refused set speed, or one shown
-//!    with REQUEST = none, must not move the vehicle.
+//!    with REQUEST = none, must not move the vehicle. A fresh engage request from outside
+//!    Active first chooses the structure ([`super::structures`]): one with no valid design is
+//!    refused here, before the envelope (no engage, STRUCTURE_REFUSED in the status frame).
 //! 3. The envelope decides the state and the command to send.
 //! 4. ACTUATOR_CMD is encoded every tick. Should the DBC not carry the command (the start-up
 //!    checks of [`super::dbc_check`] exclude it), the safe command goes out instead and the
 //!    envelope's `config_ok` input turns false for good: Fault with the CONFIG bit from the
 //!    next tick, a count, and an error line at most once a second.
-//! 5. The controller is told the command that went out (`commit`), or reset on the tick of
-//!    engagement (bumpless: deviations are zero there).
+//! 5. The controller is told the command that went out (`commit`), or, on the tick of
+//!    engagement, the chosen structure starts running from rest (bumpless: deviations are
+//!    zero there).
 //! 6. IMCD_STATUS at the status period. Its FAULT_BITS are every bit seen since the previous
 //!    status frame, so a fault that lasts one tick (a foreign frame, a CRC burst that then goes
 //!    stale) is still reported; its LOOP_LATENESS_US is likewise the worst of the ticks since the
@@ -26,7 +29,6 @@
 use std::time::Duration;
 
 use crate::can::{Dbc, EncodeError, Frame, MessageCodec, Received};
-use crate::imc::{Controller, Design};
 use crate::safety::{BusHealth, Command, Envelope, FaultBits, Inputs, Output, State};
 
 use super::actuator::{ActuatorMap, RequestMap};
@@ -34,6 +36,7 @@ use super::bus_inputs::{BusInputs, FrameRole, InputSetup, InputSetupError, Snaps
 use super::dbc_check::{self, DbcCheckError};
 use super::logging::RateLimited;
 use super::signals;
+use super::structures::{self, Controllers, StructureRefusal, StructureSet};
 
 /// At most one log line per this period for a repeated encode failure.
 const ENCODE_LOG_PERIOD: Duration = Duration::from_secs(1);
@@ -78,6 +81,8 @@ pub struct TickOutput {
     pub inputs: Snapshot,
     /// The controller's wish before the envelope, plant units (deviation added back).
     pub requested_effort: f64,
+    /// A fresh engage request refused for its structure (the envelope never saw it).
+    pub structure_refused: Option<StructureRefusal>,
 }
 
 /// Why the loop could not be built.
@@ -168,7 +173,7 @@ impl Tx {
 #[derive(Clone, Debug)]
 pub struct ControlLoop {
     inputs: BusInputs,
-    controller: Controller,
+    controllers: Controllers,
     envelope: Envelope,
     map: ActuatorMap,
     actuator: Tx,
@@ -182,6 +187,7 @@ pub struct ControlLoop {
     i_error: usize,
     i_lateness: usize,
     i_traction: usize,
+    i_structure: usize,
     status_period_ns: u64,
     next_status_ns: Option<u64>,
     /// Fault bits seen since the last status frame or state change, whichever is later.
@@ -214,10 +220,14 @@ impl ControlLoop {
     /// carries everything the setup can send and judges (see [`dbc_check`]). Logs a warning
     /// for each consumed message that runs without counter or CRC by
     /// `bus.unprotected_messages`.
-    pub fn new(dbc: &Dbc, design: &Design, setup: &LoopSetup) -> Result<ControlLoop, SetupError> {
+    pub fn new(
+        dbc: &Dbc,
+        designs: &StructureSet,
+        setup: &LoopSetup,
+    ) -> Result<ControlLoop, SetupError> {
         let waivers = dbc_check::check(dbc, setup)?;
         let inputs = BusInputs::new(dbc, &setup.inputs)?;
-        let controller = Controller::new(design)?;
+        let controllers = Controllers::new(designs)?;
         let envelope = Envelope::new(setup.envelope)?;
         let actuator = Tx::new(dbc, &setup.actuator_message)?;
         let status = Tx::new(dbc, &setup.status_message)?;
@@ -260,8 +270,9 @@ impl ControlLoop {
             i_error: status.index(signals::SPEED_ERROR)?,
             i_lateness: status.index(signals::LOOP_LATENESS_US)?,
             i_traction: status.index(signals::TRACTION_REDUCTION_PCT)?,
+            i_structure: status.index(signals::ACTIVE_STRUCTURE)?,
             inputs,
-            controller,
+            controllers,
             envelope,
             map: setup.actuator,
             actuator,
@@ -372,14 +383,24 @@ impl ControlLoop {
             let r = set - self.y0;
             let y = snap.speed_mps - self.y0;
             if r.is_finite() && y.is_finite() {
-                requested_effort = self.u0 + self.controller.compute(r, y);
+                requested_effort = self.u0 + self.controllers.compute(r, y);
                 self.computed = true;
             } else {
                 requested_effort = f64::NAN;
             }
         }
+        let mut engage_request = snap.engage_request.filter(|_| !self.stopping);
+        // STRUCTURE is read only with an engage from outside Active: while Active a request
+        // changes the set speed and the running controller stays.
+        let structure_refused = match engage_request {
+            Some(_) if !was_active => self.controllers.choose(snap.engage_structure).err(),
+            _ => None,
+        };
+        if structure_refused.is_some() {
+            engage_request = None;
+        }
         let inputs = Inputs {
-            engage_request: snap.engage_request.filter(|_| !self.stopping),
+            engage_request,
             cancel_request: snap.cancel_request || self.stopping,
             brake_pedal: snap.brake_pedal,
             validity: snap.validity,
@@ -401,6 +422,9 @@ impl ControlLoop {
             self.status_faults = FaultBits::EMPTY;
         }
         self.status_faults |= out.fault_bits;
+        if structure_refused.is_some() {
+            self.status_faults |= FaultBits::STRUCTURE_REFUSED;
+        }
         // f64::max ignores a NaN lateness, so one bad reading cannot blank the figure.
         self.status_lateness_us = self.status_lateness_us.max(health.lateness_us);
         // The controller is told the command that went out: the envelope's, or the safe
@@ -416,9 +440,9 @@ impl ControlLoop {
         if out.engaged_now {
             self.y0 = snap.speed_mps;
             self.u0 = applied;
-            self.controller.reset();
+            self.controllers.engage();
         } else if self.computed && out.state == State::Active {
-            self.controller.commit(applied - self.u0);
+            self.controllers.commit(applied - self.u0);
         }
         let status = if self.status_due(now_ns) {
             self.encode_status(&out, &snap, health, now_ns)
@@ -431,6 +455,7 @@ impl ControlLoop {
             safety: out,
             inputs: snap,
             requested_effort,
+            structure_refused,
         }
     }
 
@@ -470,6 +495,12 @@ impl ControlLoop {
                 std::mem::take(&mut self.status_lateness_us),
             ),
             (self.i_traction, out.traction_reduction_pct),
+            (
+                self.i_structure,
+                f64::from(structures::status_raw(
+                    (out.state == State::Active).then(|| self.controllers.running()),
+                )),
+            ),
         ];
         for (i, x) in v {
             self.status.set_saturating(i, x);

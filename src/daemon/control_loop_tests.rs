@@ -35,7 +35,7 @@ fn rig() -> Rig {
     .expect("shipped config");
     let prepared = prepare(&cfg).expect("shipped design");
     let dbc = Dbc::from_file(&cfg.bus.dbc_path).expect("shipped DBC");
-    let lp = ControlLoop::new(&dbc, &prepared.design, &prepared.setup).expect("loop");
+    let lp = ControlLoop::new(&dbc, &prepared.structures, &prepared.setup).expect("loop");
     Rig {
         lp,
         dbc,

@@ -3,7 +3,8 @@
 //!
 //! - every value the envelope can put in ACTUATOR_CMD (throttle 0..=`safety.throttle_max_pct`,
 //!   brake 0..=`safety.brake_max_pct`, which covers the safe brake, ACTIVE 0 and 1) and in
-//!   IMCD_STATUS (every supervisor state, every fault bit set, traction reduction 0..=100 %)
+//!   IMCD_STATUS (every supervisor state, every fault bit set, traction reduction 0..=100 %,
+//!   every ACTIVE_STRUCTURE code)
 //!   must be inside its signal's DBC range and raw field, integer codes exactly;
 //! - every consumed message must carry an alive counter and a CRC, unless
 //!   `bus.unprotected_messages` waives it;
@@ -234,7 +235,9 @@ fn status(dbc: &Dbc, setup: &LoopSetup) -> Result<(), DbcCheckError> {
     if let Some(s) = signal(m, signals::FAULT_BITS) {
         // Every combination of bits can be reported (the status frame carries all bits seen
         // since the previous one).
-        let all = FaultBits::FAULTS.bits() | FaultBits::BRAKE_PEDAL.bits();
+        let all = FaultBits::FAULTS.bits()
+            | FaultBits::BRAKE_PEDAL.bits()
+            | FaultBits::STRUCTURE_REFUSED.bits();
         for bits in 0..=all {
             if !s.carries_exactly(f64::from(bits)) {
                 return Err(DbcCheckError {
@@ -246,6 +249,11 @@ fn status(dbc: &Dbc, setup: &LoopSetup) -> Result<(), DbcCheckError> {
                     ),
                 });
             }
+        }
+    }
+    if let Some(s) = signal(m, signals::ACTIVE_STRUCTURE) {
+        for code in 0..=2u8 {
+            fixed(m, s, map, "active structure code", f64::from(code), true)?;
         }
     }
     if let Some(s) = signal(m, signals::TRACTION_REDUCTION_PCT) {

@@ -392,6 +392,9 @@ impl LoopState {
         if let Some(c) = out.safety.refused {
             tracing::info!(cause = %c, "engage request refused");
         }
+        if let Some(r) = out.structure_refused {
+            tracing::warn!(cause = %r, "engage request refused: STRUCTURE_REFUSED");
+        }
         if self.window.healthy() {
             self.health.mark_healthy(clock::now_ns());
         } else if self.policy == DeadlineMissPolicy::Exit {

@@ -23,4 +23,5 @@ mod safe_stop;
 pub mod setup;
 pub mod shutdown;
 pub mod signals;
+pub mod structures;
 pub mod ticker;

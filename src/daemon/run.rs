@@ -94,7 +94,7 @@ pub fn build_loop(cfg: &Config, prepared: &Prepared) -> Result<(Dbc, ControlLoop
         path: path.clone(),
         cause,
     })?;
-    let lp = ControlLoop::new(&dbc, &prepared.design, &prepared.setup)
+    let lp = ControlLoop::new(&dbc, &prepared.structures, &prepared.setup)
         .map_err(|cause| RunError::Setup { path, cause })?;
     Ok((dbc, lp))
 }
@@ -123,8 +123,20 @@ pub fn run(cfg: &Config, prepared: &Prepared) -> Result<(), RunError> {
         rate_hz = cfg.run_loop.rate_hz,
         trigger = ?cfg.run_loop.trigger,
         "bus open, DBC loaded, design validated: {}",
-        prepared.report.validation.verdict
+        prepared.report().validation.verdict
     );
+    if prepared.structures.all_available() {
+        tracing::info!("{}", prepared.structures.summary());
+    } else {
+        tracing::warn!("{}", prepared.structures.summary());
+    }
+    if !lp.inputs().has_structure() {
+        tracing::warn!(
+            "the DBC's {} has no STRUCTURE signal: every engage uses control.structure = {}",
+            cfg.bus.messages.cruise,
+            prepared.structures.configured()
+        );
+    }
     if cfg.run_loop.mlockall {
         super::rt::lock_memory_or_warn();
     }

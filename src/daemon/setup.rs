@@ -1,16 +1,19 @@
-//! From a loaded configuration to what the daemon runs: the design (validated with the
-//! configured plant in the loop), the safety envelope's limits and the control loop's setup.
+//! From a loaded configuration to what the daemon runs: the designs of both controller
+//! structures (each validated with the configured plant in the loop; see
+//! [`super::structures`] for which may fail), the safety envelope's limits and the control
+//! loop's setup.
 //! Shared by `imcd`, `imcd --check-config`, the integration tests and `imcctl replay`.
 
 use crate::imc::report::DesignReport;
 use crate::imc::simulate::Scenario;
 use crate::imc::validate::Allow;
-use crate::imc::{Design, DesignError};
+use crate::imc::{Controller, Design, DesignError, Structure};
 use crate::safety::EnvelopeConfig;
 
 use super::bus_inputs::InputSetup;
 use super::config::Config;
 use super::control_loop::LoopSetup;
+use super::structures::{self, Designed, StructureSet};
 
 /// Why the configuration cannot be run.
 #[derive(Debug, thiserror::Error)]
@@ -34,15 +37,37 @@ pub enum PrepareError {
     },
 }
 
+impl PrepareError {
+    /// Why the design cannot run, without the advice on starting (for the structure that is
+    /// not the configured one, which does not stop the daemon).
+    pub fn reason(&self) -> String {
+        match self {
+            PrepareError::Design(e) => e.to_string(),
+            PrepareError::Unstable { verdict, .. } => verdict.clone(),
+            PrepareError::HighNoise { reason } => reason.clone(),
+        }
+    }
+}
+
 /// A configuration made ready to run.
 #[derive(Clone, Debug)]
 pub struct Prepared {
-    /// The controller design.
-    pub design: Design,
-    /// Its validation report (the thesis scenario simulated at the loop rate).
-    pub report: DesignReport,
+    /// Both controller structures' designs (the configured one valid).
+    pub structures: StructureSet,
     /// The control loop's setup.
     pub setup: LoopSetup,
+}
+
+impl Prepared {
+    /// The configured structure's design (`control.structure`).
+    pub fn design(&self) -> &Design {
+        &self.structures.configured_design().design
+    }
+
+    /// Its validation report.
+    pub fn report(&self) -> &DesignReport {
+        &self.structures.configured_design().report
+    }
 }
 
 /// The envelope's configuration: `[safety]` with the period of `[loop]`.
@@ -76,11 +101,25 @@ pub fn loop_setup(cfg: &Config) -> LoopSetup {
     }
 }
 
-/// Designs and validates the controller (the discrete loop as it runs, and noise
-/// amplification); refuses an unstable or noisy design unless the config allows it.
+/// Designs and validates both structures (the discrete loop as it runs, and noise
+/// amplification). The configured structure must pass, unless the config allows what it
+/// fails: otherwise the error says why. The other structure only becomes unavailable.
 pub fn prepare(cfg: &Config) -> Result<Prepared, PrepareError> {
+    let configured = cfg.control.design.structure;
+    let designed = prepare_structure(cfg, configured)?;
+    let other =
+        prepare_structure(cfg, structures::other(configured)).map_err(|e| e.reason());
+    Ok(Prepared {
+        structures: StructureSet::new(configured, designed, other),
+        setup: loop_setup(cfg),
+    })
+}
+
+/// Designs and validates `[control]` with `structure` in place of `control.structure`.
+fn prepare_structure(cfg: &Config, structure: Structure) -> Result<Designed, PrepareError> {
     let mut spec = cfg.control.design.clone();
     spec.rate_hz = cfg.run_loop.rate_hz;
+    spec.structure = structure;
     let design = Design::new(&spec)?;
     let report = DesignReport::new(&design, &Scenario::default())?;
     let allow = Allow {
@@ -97,9 +136,7 @@ pub fn prepare(cfg: &Config) -> Result<Prepared, PrepareError> {
             }
         });
     }
-    Ok(Prepared {
-        design,
-        report,
-        setup: loop_setup(cfg),
-    })
+    // What the loop will run must discretise: found here, it is a design error at start.
+    Controller::new(&design)?;
+    Ok(Designed { design, report })
 }

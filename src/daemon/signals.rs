@@ -24,6 +24,7 @@ mod tests {
             (FaultBits::CONFIG, fault::CONFIG),
             (FaultBits::CONTROLLER, fault::CONTROLLER),
             (FaultBits::SEND_FAILED, fault::SEND_FAILED),
+            (FaultBits::STRUCTURE_REFUSED, fault::STRUCTURE_REFUSED),
         ];
         let mut all = 0;
         for (s, c) in pairs {
@@ -32,7 +33,9 @@ mod tests {
         }
         assert_eq!(all, fault::ALL);
         assert_eq!(
-            (FaultBits::FAULTS.bits() | FaultBits::BRAKE_PEDAL.bits()),
+            (FaultBits::FAULTS.bits()
+                | FaultBits::BRAKE_PEDAL.bits()
+                | FaultBits::STRUCTURE_REFUSED.bits()),
             fault::ALL
         );
     }

@@ -6,8 +6,9 @@ use std::ops::{BitAnd, BitOr, BitOrAssign};
 use super::config::EnvelopeConfig;
 use super::inputs::{BusHealth, Inputs};
 
-/// A set of fault bits, `u16` on the wire. [`FaultBits::BRAKE_PEDAL`] is an event reported for
-/// the status frame, not a fault: it is never part of [`FaultBits::FAULTS`].
+/// A set of fault bits, `u16` on the wire. [`FaultBits::BRAKE_PEDAL`] and
+/// [`FaultBits::STRUCTURE_REFUSED`] are events reported for the status frame, not faults: they
+/// are never part of [`FaultBits::FAULTS`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub struct FaultBits(u16);
 
@@ -39,10 +40,14 @@ impl FaultBits {
     pub const CONTROLLER: Self = Self(1 << 10);
     /// Every frame imcd sent was dropped for too long (the daemon's send supervision).
     pub const SEND_FAILED: Self = Self(1 << 11);
+    /// An engage request named a controller structure the daemon has no valid design for, and
+    /// the daemon refused it before the envelope saw it (an event, not a fault; the envelope
+    /// never sets it).
+    pub const STRUCTURE_REFUSED: Self = Self(1 << 12);
     /// Every bit that is a fault (all but [`FaultBits::BRAKE_PEDAL`]).
     pub const FAULTS: Self = Self(0b1111_1110_1111);
 
-    const NAMES: [(Self, &'static str); 12] = [
+    const NAMES: [(Self, &'static str); 13] = [
         (Self::STALE_INPUT, "STALE_INPUT"),
         (Self::CRC, "CRC"),
         (Self::COUNTER, "COUNTER"),
@@ -55,6 +60,7 @@ impl FaultBits {
         (Self::CONFIG, "CONFIG"),
         (Self::CONTROLLER, "CONTROLLER"),
         (Self::SEND_FAILED, "SEND_FAILED"),
+        (Self::STRUCTURE_REFUSED, "STRUCTURE_REFUSED"),
     ];
 
     /// The raw bits, for the status frame.
@@ -64,7 +70,7 @@ impl FaultBits {
 
     /// The set from raw bits; bits with no name are dropped.
     pub const fn from_bits_truncate(bits: u16) -> Self {
-        Self(bits & (Self::FAULTS.0 | Self::BRAKE_PEDAL.0))
+        Self(bits & (Self::FAULTS.0 | Self::BRAKE_PEDAL.0 | Self::STRUCTURE_REFUSED.0))
     }
 
     /// True if no bit is set.
@@ -163,7 +169,7 @@ mod tests {
     use crate::safety::inputs::InputValidity;
 
     #[test]
-    fn faults_mask_is_every_named_bit_but_the_pedal() {
+    fn faults_mask_is_every_named_bit_but_the_events() {
         let mut all = FaultBits::EMPTY;
         for (bit, _) in FaultBits::NAMES {
             assert_eq!(bit.bits().count_ones(), 1);
@@ -172,9 +178,12 @@ mod tests {
         }
         assert_eq!(
             all.bits(),
-            FaultBits::FAULTS.bits() | FaultBits::BRAKE_PEDAL.bits()
+            FaultBits::FAULTS.bits()
+                | FaultBits::BRAKE_PEDAL.bits()
+                | FaultBits::STRUCTURE_REFUSED.bits()
         );
-        assert!(!FaultBits::FAULTS.contains(FaultBits::BRAKE_PEDAL));
+        assert!(!FaultBits::FAULTS.intersects(FaultBits::BRAKE_PEDAL));
+        assert!(!FaultBits::FAULTS.intersects(FaultBits::STRUCTURE_REFUSED));
         assert_eq!(FaultBits::from_bits_truncate(0xFFFF), all);
     }
 

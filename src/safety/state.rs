@@ -244,7 +244,7 @@ mod tests {
     fn every_fault_bit_faults_standby_and_active_but_only_foreign_faults_off() {
         for shift in 0..16 {
             let bit = FaultBits::from_bits_truncate(1 << shift);
-            if bit.is_empty() || bit == FaultBits::BRAKE_PEDAL {
+            if bit.is_empty() || !FaultBits::FAULTS.contains(bit) {
                 continue;
             }
             let c = with(|c| c.faults = bit);

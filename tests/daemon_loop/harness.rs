@@ -66,7 +66,7 @@ impl Built {
         .unwrap_or_else(|e| panic!("{rel}: {e}"));
         let prepared = prepare(&cfg).unwrap_or_else(|e| panic!("{rel}: {e}"));
         let dbc = Dbc::from_file(path("dbc/imcd.dbc")).expect("the shipped DBC loads");
-        let lp = ControlLoop::new(&dbc, &prepared.design, &prepared.setup).expect("loop builds");
+        let lp = ControlLoop::new(&dbc, &prepared.structures, &prepared.setup).expect("loop builds");
         Built {
             cfg,
             prepared,

@@ -60,7 +60,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         })?;
     let prepared = setup::prepare(&cfg)?;
     let (dbc, dbc_path) = crate::files::load_dbc(args.dbc.as_deref())?;
-    let lp = ControlLoop::new(&dbc, &prepared.design, &prepared.setup)
+    let lp = ControlLoop::new(&dbc, &prepared.structures, &prepared.setup)
         .with_context(|| format!("DBC {}", dbc_path.display()))?;
     let log = std::fs::File::open(&args.log)
         .with_context(|| format!("cannot open {}", args.log.display()))?;
