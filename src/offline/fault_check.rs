@@ -477,6 +477,7 @@ mod tests {
                             ("SPEED_ERROR", 0.0),
                             ("LOOP_LATENESS_US", 0.0),
                             ("TRACTION_REDUCTION_PCT", 0.0),
+                            ("ACTIVE_STRUCTURE", 0.0),
                         ],
                         cs,
                     )

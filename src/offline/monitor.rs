@@ -1,7 +1,7 @@
 //! The live monitor's pure part (`imcctl monitor`): received frames in, a text snapshot out.
 //!
 //! Feed every frame with its receive time ([`Monitor::observe`]); [`Monitor::render`] at any
-//! time prints imcd's state, set and measured speed, speed error, command, fault bits, loop
+//! time prints imcd's state, the controller structure in control, set and measured speed, speed error, command, fault bits, loop
 //! lateness, and for each message imcd consumes its age and validity. Validity is judged the
 //! way the bus layer judges it ([`RxMonitor`] with the DBC's cycle time and counter, default
 //! parameters): CRC, length, range, alive counter and staleness. No I/O and no clock: the
@@ -80,6 +80,8 @@ struct Stream {
 struct Status {
     t_ns: u64,
     state: u8,
+    /// ACTIVE_STRUCTURE, when the DBC has it.
+    structure: Option<u8>,
     fault_bits: u16,
     speed_error_mps: f64,
     lateness_us: f64,
@@ -97,6 +99,8 @@ struct Command {
 /// Signal indices of imcd's own messages and the consumed ones the monitor shows.
 struct Indices {
     state: usize,
+    /// Optional: a DBC from before ACTIVE_STRUCTURE still shows the rest.
+    structure: Option<usize>,
     faults: usize,
     error: usize,
     lateness: usize,
@@ -141,6 +145,7 @@ impl Monitor {
         let (s, a) = (message::IMCD_STATUS, message::ACTUATOR_CMD);
         let idx = Indices {
             state: status_dec.index(s, "STATE")?,
+            structure: status_dec.codec.signal_index("ACTIVE_STRUCTURE"),
             faults: status_dec.index(s, "FAULT_BITS")?,
             error: status_dec.index(s, "SPEED_ERROR")?,
             lateness: status_dec.index(s, "LOOP_LATENESS_US")?,
@@ -177,6 +182,7 @@ impl Monitor {
                 self.status = Some(Status {
                     t_ns: rx.t_ns,
                     state: d.values[idx.state] as u8,
+                    structure: idx.structure.map(|i| d.values[i] as u8),
                     fault_bits: d.values[idx.faults] as u16,
                     speed_error_mps: d.values[idx.error],
                     lateness_us: d.values[idx.lateness],
@@ -245,6 +251,11 @@ impl Monitor {
                 );
             }
         }
+        let structure = match self.status.map(|s| s.structure) {
+            None | Some(None) => "-".to_string(),
+            Some(Some(code)) => structure_name(code),
+        };
+        let _ = writeln!(out, "structure    {structure}");
         let speed = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2} m/s"));
         let _ = writeln!(out, "set speed    {}", speed(self.set_speed_mps));
         let _ = writeln!(out, "speed        {}", speed(self.vehicle_speed_mps));
@@ -300,6 +311,17 @@ impl Monitor {
             let _ = writeln!(out, "{:<18} {age_txt:>9}  {verdict:<7}  {last}", s.name);
         }
         out
+    }
+}
+
+/// ACTIVE_STRUCTURE's meaning, or the raw code when the DBC allows one imcd never sends.
+fn structure_name(code: u8) -> String {
+    use crate::can::contract::active_structure as a;
+    match code {
+        a::NONE => "none".to_string(),
+        a::ONE_DOF => "1-DOF".to_string(),
+        a::TWO_DOF => "2-DOF".to_string(),
+        _ => format!("unknown ({code})"),
     }
 }
 

@@ -30,6 +30,7 @@ fn status(dbc: &Dbc, state: u8, faults: u16, error: f64, late_us: f64) -> Frame 
             ("SPEED_ERROR", error),
             ("LOOP_LATENESS_US", late_us),
             ("TRACTION_REDUCTION_PCT", 0.0),
+            ("ACTIVE_STRUCTURE", if state == 2 { 2.0 } else { 0.0 }),
         ],
         0,
     )
@@ -107,6 +108,7 @@ fn a_healthy_bus_renders_state_speeds_command_and_valid_messages() {
     let text = m.render(T0 + 100 * MS);
     let expected = "\
 state        active (status 0.005 s ago)
+structure    2-DOF
 set speed    20.00 m/s
 speed        19.80 m/s
 error        +0.20 m/s
@@ -143,6 +145,7 @@ fn brake_faults_a_stale_and_a_crc_bad_message_are_shown() {
     let text = m.render(T0 + 121 * MS);
     let expected = "\
 state        fault (status 0.006 s ago)
+structure    none
 set speed    20.00 m/s
 speed        19.80 m/s
 error        -1.50 m/s
@@ -171,6 +174,23 @@ fn nothing_received_renders_placeholders_and_never_seen() {
         "{text}"
     );
     assert!(text.contains("faults       -\n"), "{text}");
+    assert!(text.contains("\nstructure    -\n"), "{text}");
+}
+
+#[test]
+fn a_structure_refusal_is_named_and_unknown_structures_are_named_by_code() {
+    let dbc = dbc();
+    let mut m = Monitor::new(&dbc).unwrap();
+    healthy(&dbc, &mut m);
+    m.observe(&at(
+        status(&dbc, 1, FaultBits::STRUCTURE_REFUSED.bits(), 0.0, 0.0),
+        T0 + 100 * MS,
+    ));
+    let text = m.render(T0 + 100 * MS);
+    assert!(text.contains("\nstructure    none\n"), "{text}");
+    assert!(text.contains("\nfaults       STRUCTURE_REFUSED\n"), "{text}");
+    assert_eq!(structure_name(1), "1-DOF");
+    assert_eq!(structure_name(3), "unknown (3)");
 }
 
 #[test]
