@@ -74,7 +74,8 @@ fn decodes_the_sample_log_with_the_default_dbc() {
     let r5 = row(5);
     for want in [
         ("IMCD_STATUS.STATE", "2"),
-        ("IMCD_STATUS.FAULT_BITS", "33"),
+        ("IMCD_STATUS.ACTIVE_STRUCTURE", "2"),
+        ("IMCD_STATUS.FAULT_BITS", "4129"),
         ("IMCD_STATUS.SPEED_ERROR", "-0.50"),
         ("IMCD_STATUS.LOOP_LATENESS_US", "150"),
         ("IMCD_STATUS.TRACTION_REDUCTION_PCT", "25"),

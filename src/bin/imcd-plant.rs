@@ -15,6 +15,7 @@ use imcd::can::{Bus, Dbc, RxFilter};
 use imcd::daemon::files;
 use imcd::plant::csv_log::CsvLog;
 use imcd::plant::realtime::{install_stop_signals, MonotonicClock};
+use imcd::plant::scenario::CruiseStructure;
 use imcd::plant::runner::{forward_rx, run, ChannelInbox, DeadlineClock};
 use imcd::plant::{PlantNode, Scenario};
 use tracing::info;
@@ -35,6 +36,11 @@ struct Args {
     /// /usr/share/imcd/imcd.dbc).
     #[arg(long)]
     dbc: Option<PathBuf>,
+    /// The controller structure the driver interface asks for in CRUISE_CMD.STRUCTURE, 1dof or
+    /// 2dof, until an engage event names another (replaces the scenario's `[cruise]
+    /// structure`). imcd engages with the structure each engage request names.
+    #[arg(long)]
+    structure: Option<CruiseStructure>,
     /// Write one CSV row per sensor output time (plant state, effort, disturbances).
     #[arg(long)]
     log_csv: Option<PathBuf>,
@@ -84,7 +90,10 @@ fn wire(args: Args) -> anyhow::Result<()> {
         return docs::generate(<Args as clap::CommandFactory>::command(), dir);
     }
     let scenario_path = args.scenario.clone().context("--scenario is required")?;
-    let scenario = Scenario::from_file(&scenario_path)?;
+    let mut scenario = Scenario::from_file(&scenario_path)?;
+    if let Some(s) = args.structure {
+        scenario.cruise.structure = s;
+    }
     let dbc = load_dbc(args.dbc.as_deref())?;
     let mut node = PlantNode::new(&scenario, &dbc)?;
     if args.check {

@@ -58,9 +58,15 @@ pub struct Built {
 impl Built {
     /// Loads `rel` (a path inside the package) and builds the loop from it.
     pub fn load(rel: &str) -> Built {
+        Built::load_with_env(rel, &[])
+    }
+
+    /// Like [`Built::load`], with `IMCD_*` variables as `(name, value)` pairs.
+    #[allow(dead_code)] // not every test file of the harness uses it
+    pub fn load_with_env(rel: &str, env: &[(&str, &str)]) -> Built {
         let cfg = load_from(
             std::path::Path::new(&path(rel)),
-            std::iter::empty(),
+            env.iter().map(|(k, v)| (k.to_string(), v.to_string())),
             &Overrides::default(),
         )
         .unwrap_or_else(|e| panic!("{rel}: {e}"));
@@ -88,6 +94,8 @@ pub struct Driver {
     pub request: f64,
     /// CRUISE_CMD.SET_SPEED, m/s.
     pub set_speed_mps: f64,
+    /// CRUISE_CMD.STRUCTURE: 0 1-DOF, 1 2-DOF (the rig starts at 1).
+    pub structure: f64,
 }
 
 /// How the scripted sensors misbehave. A frame not sent still advances its alive counter
@@ -150,6 +158,8 @@ pub struct Status {
     pub counter: u8,
     /// SPEED_ERROR, m/s.
     pub speed_error_mps: f64,
+    /// ACTIVE_STRUCTURE: 0 none, 1 1-DOF, 2 2-DOF.
+    pub active_structure: u8,
 }
 
 /// One step as seen on the bus.
@@ -324,6 +334,7 @@ impl Rig {
             driver: Driver {
                 request: 0.0,
                 set_speed_mps: V0_MPS,
+                structure: 1.0,
             },
             sensors: Sensors::default(),
             health: LoopHealth::OK,
@@ -392,6 +403,7 @@ impl Rig {
         self.driver = Driver {
             request: 1.0,
             set_speed_mps,
+            structure: self.driver.structure,
         };
         ticks.push(self.step());
         ticks
@@ -453,6 +465,7 @@ impl Rig {
                     fault_bits: s.get(&v, "FAULT_BITS") as u16,
                     counter: s.get(&v, "COUNTER") as u8,
                     speed_error_mps: s.get(&v, "SPEED_ERROR"),
+                    active_structure: s.get(&v, "ACTIVE_STRUCTURE") as u8,
                 });
             }
         }
@@ -515,7 +528,7 @@ impl Rig {
         }
         self.cruise.set("REQUEST", self.driver.request);
         self.cruise.set("SET_SPEED", self.driver.set_speed_mps);
-        self.cruise.set("STRUCTURE", 1.0);
+        self.cruise.set("STRUCTURE", self.driver.structure);
         let f = self.cruise.encode(false);
         if self.sensors.send_cruise {
             self.driver_node.send(&f);

@@ -2,7 +2,8 @@
 # The README's main command, shortened: scripts/demo on the thesis scenario compressed to 20 s
 # (tests/fixtures/scenarios/thesis-short.toml). Checks that it leaves the files it promises:
 # both candump logs with imcd's commands in them, both decoded CSVs, a PNG, the effective
-# configs, and a summary with both runs engaged and no fault. Also that a --duration that cuts
+# configs, the structure each run asked for on the bus shown in IMCD_STATUS, and a summary
+# with both runs engaged and no fault. Also that a --duration that cuts
 # the scenario's events off is refused before anything runs.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -21,6 +22,14 @@ for s in 2dof 1dof; do
     head -1 "$OUT/$s.csv" | grep -q '^t,message,' || fail "$s.csv has no decode header"
     [[ -s $OUT/$s.config.toml ]] || fail "$s.config.toml missing"
 done
+# The structure was chosen on the bus: IMCD_STATUS.ACTIVE_STRUCTURE (1 1-DOF, 2 2-DOF) shows
+# the requested one while active, never the other.
+structures() { # structures CSV: the distinct ACTIVE_STRUCTURE values of its status rows
+    awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) if ($i == "IMCD_STATUS.ACTIVE_STRUCTURE") c = i; next }
+        $2 == "IMCD_STATUS" && c { print $c }' "$1" | sort -u | tr '\n' ' '
+}
+[[ $(structures "$OUT/2dof.csv") == "0 2 " ]] || fail "2dof run's ACTIVE_STRUCTURE values: $(structures "$OUT/2dof.csv")"
+[[ $(structures "$OUT/1dof.csv") == "0 1 " ]] || fail "1dof run's ACTIVE_STRUCTURE values: $(structures "$OUT/1dof.csv")"
 [[ $(head -c 4 "$OUT/fig42.png" | od -An -tx1 | tr -d ' ') == 89504e47 ]] || fail "fig42.png is not a PNG"
 grep -q '^2-DOF: set-point step +1.00 m/s' "$OUT/summary.txt" || fail "summary lacks the 2-DOF step"
 grep -q '^1-DOF: set-point step +1.00 m/s' "$OUT/summary.txt" || fail "summary lacks the 1-DOF step"

@@ -55,6 +55,7 @@ fn dbc_frames_seen_by_candump_decode_to_the_values_sent() {
             "IMCD_STATUS",
             vec![
                 ("STATE", 2.0),
+                ("ACTIVE_STRUCTURE", 1.0),
                 ("FAULT_BITS", 261.0),
                 ("LOOP_OVERRUNS", 7.0),
                 ("SPEED_ERROR", -1.24),

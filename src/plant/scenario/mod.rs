@@ -176,6 +176,18 @@ pub enum CruiseStructure {
     TwoDof,
 }
 
+impl std::str::FromStr for CruiseStructure {
+    type Err = String;
+    /// The scenario's words: `1dof` or `2dof`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "1dof" => Ok(CruiseStructure::OneDof),
+            "2dof" => Ok(CruiseStructure::TwoDof),
+            _ => Err(format!("unknown structure '{s}' (expected one of: 1dof 2dof)")),
+        }
+    }
+}
+
 impl CruiseStructure {
     /// The signal value.
     pub fn raw(self) -> f64 {
