@@ -136,7 +136,8 @@ fn linear_thesis_scenario_on_vcan0_matches_the_simulation() {
         &Overrides::default(),
     )
     .unwrap();
-    let design = prepare(&cfg).unwrap().design;
+    let prepared = prepare(&cfg).unwrap();
+    let design = prepared.design();
     // Engaged holding v0 (the emulator's rest speed), so the speed before the step is v0.
     assert!((s.set_before_mps - sc.v0_mps).abs() < 0.011);
     let c = compare(

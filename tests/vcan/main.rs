@@ -24,5 +24,6 @@ mod plant;
 mod plant_support;
 mod queue_full;
 mod rx_timestamps;
+mod structure;
 mod support;
 mod tx_candump;
