@@ -38,11 +38,11 @@ pub fn check_config_report(config: &Config, prepared: &Prepared) -> String {
     for s in [Structure::OneDof, Structure::TwoDof] {
         let Ok(d) = set.get(s) else { continue };
         if !d.report.validation.stable {
-            out.push_str(&format!("# WARNING: {s}: UNSTABLE design, allowed by control.allow_unstable: bench experiments only\n"));
+            out.push_str(&format!("# WARNING: UNSTABLE design, allowed by control.allow_unstable: bench experiments only ({s})\n"));
         }
         if !d.report.validation.noise_ok {
             out.push_str(&format!(
-                "# WARNING: {s}: noise amplification {:.3} above the thesis's limit of 20, allowed by control.allow_high_noise\n",
+                "# WARNING: noise amplification {:.3} above the thesis's limit of 20, allowed by control.allow_high_noise ({s})\n",
                 d.report.validation.noise_amplification
             ));
         }
