@@ -261,3 +261,45 @@ fn while_active_even_an_unavailable_structure_is_not_read_the_set_speed_changes(
     let s = status_from(&run, run[0].k);
     assert_eq!((s.active_structure, s.fault_bits), (1, 0));
 }
+
+#[test]
+fn check_config_reports_the_other_structure() {
+    let run = |env: &[(&str, &str)]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_imcd"))
+            .args(["--check-config", "--config", &harness::path(SHIPPED)])
+            .env("IMCD_BUS__DBC_PATH", harness::path("dbc/imcd.dbc"))
+            .envs(env.iter().copied())
+            .output()
+            .expect("imcd runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let both = run(&[]);
+    assert!(both.contains("# ---- structure 1dof (chosen per engagement by CRUISE_CMD.STRUCTURE): available ----"), "{both}");
+    let one = run(&TWO_DOF_UNSTABLE);
+    assert!(one.contains("# ---- structure 2dof (chosen per engagement by CRUISE_CMD.STRUCTURE): UNAVAILABLE"), "{one}");
+    assert!(one.contains("UNSTABLE with the full plant"), "{one}");
+}
+
+#[test]
+fn without_a_structure_signal_every_engage_runs_the_configured_structure() {
+    let text = std::fs::read_to_string(harness::path("dbc/imcd.dbc")).unwrap();
+    let lines: Vec<&str> = text
+        .lines()
+        .filter(|l| !(l.contains(" STRUCTURE ") && l.contains("272")) && !l.starts_with(" SG_ STRUCTURE "))
+        .collect();
+    assert_eq!(text.lines().count() - lines.len(), 3, "SG_, CM_ and VAL_ of STRUCTURE");
+    let dbc = imcd::can::Dbc::parse(&lines.join("\n")).unwrap();
+    for (env, code) in [(&[("IMCD_CONTROL__STRUCTURE", "1dof")][..], 1), (&[][..], 2)] {
+        let b = Built::load_with_dbc(SHIPPED, env, dbc.clone());
+        assert!(!b.lp.inputs().has_structure());
+        let mut rig = armed(&b);
+        rig.press_engage(V0_MPS + 1.0);
+        let run = rig.run(20);
+        assert_eq!(status_from(&run, run[0].k).active_structure, code);
+    }
+}

@@ -60,4 +60,26 @@ fn usage_errors_exit_non_zero() {
     let (c, e) = plant(&[]);
     assert_eq!(c, Some(2), "{e}");
     assert!(e.contains("--scenario"));
+    let (c, e) = plant(&["--scenario", "scenarios/thesis.toml", "--structure", "3dof"]);
+    assert_eq!(c, Some(2), "{e}");
+    assert!(
+        e.contains("unknown structure '3dof' (expected one of: 1dof 2dof)"),
+        "{e}"
+    );
+}
+
+#[test]
+fn structure_replaces_the_scenarios_cruise_structure() {
+    let check = |extra: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_imcd-plant"))
+            .args(["--scenario", "scenarios/thesis.toml", "--check"])
+            .args(extra)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .expect("imcd-plant runs");
+        assert!(out.status.success());
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    assert!(check(&[]).contains("CRUISE_CMD.STRUCTURE 2dof)"));
+    assert!(check(&["--structure", "1dof"]).contains("CRUISE_CMD.STRUCTURE 1dof)"));
 }

@@ -98,12 +98,13 @@ fn wire(args: Args) -> anyhow::Result<()> {
     let mut node = PlantNode::new(&scenario, &dbc)?;
     if args.check {
         println!(
-            "{}: ok ({} s, {} driver events, {} disturbances, {} faults)",
+            "{}: ok ({} s, {} driver events, {} disturbances, {} faults; CRUISE_CMD.STRUCTURE {})",
             scenario_path.display(),
             scenario.duration_s,
             scenario.driver.len(),
             scenario.disturbances.len(),
-            scenario.faults.len()
+            scenario.faults.len(),
+            scenario.cruise.structure
         );
         return Ok(());
     }

@@ -64,6 +64,12 @@ impl Built {
     /// Like [`Built::load`], with `IMCD_*` variables as `(name, value)` pairs.
     #[allow(dead_code)] // not every test file of the harness uses it
     pub fn load_with_env(rel: &str, env: &[(&str, &str)]) -> Built {
+        let dbc = Dbc::from_file(path("dbc/imcd.dbc")).expect("the shipped DBC loads");
+        Built::load_with_dbc(rel, env, dbc)
+    }
+
+    /// Like [`Built::load_with_env`], with `dbc` in place of the shipped DBC.
+    pub fn load_with_dbc(rel: &str, env: &[(&str, &str)], dbc: Dbc) -> Built {
         let cfg = load_from(
             std::path::Path::new(&path(rel)),
             env.iter().map(|(k, v)| (k.to_string(), v.to_string())),
@@ -71,7 +77,6 @@ impl Built {
         )
         .unwrap_or_else(|e| panic!("{rel}: {e}"));
         let prepared = prepare(&cfg).unwrap_or_else(|e| panic!("{rel}: {e}"));
-        let dbc = Dbc::from_file(path("dbc/imcd.dbc")).expect("the shipped DBC loads");
         let lp = ControlLoop::new(&dbc, &prepared.structures, &prepared.setup).expect("loop builds");
         Built {
             cfg,
@@ -528,7 +533,10 @@ impl Rig {
         }
         self.cruise.set("REQUEST", self.driver.request);
         self.cruise.set("SET_SPEED", self.driver.set_speed_mps);
-        self.cruise.set("STRUCTURE", self.driver.structure);
+        // A DBC without STRUCTURE (tests/daemon_structure.rs) sends none.
+        if self.cruise.codec.signal_index("STRUCTURE").is_some() {
+            self.cruise.set("STRUCTURE", self.driver.structure);
+        }
         let f = self.cruise.encode(false);
         if self.sensors.send_cruise {
             self.driver_node.send(&f);

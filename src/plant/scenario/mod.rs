@@ -188,6 +188,16 @@ impl std::str::FromStr for CruiseStructure {
     }
 }
 
+/// The scenario's word, `1dof` or `2dof`.
+impl std::fmt::Display for CruiseStructure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            CruiseStructure::OneDof => "1dof",
+            CruiseStructure::TwoDof => "2dof",
+        })
+    }
+}
+
 impl CruiseStructure {
     /// The signal value.
     pub fn raw(self) -> f64 {
