@@ -150,7 +150,9 @@ fn a_structure_change_while_active_is_ignored_until_the_next_engagement() {
         statuses.last().unwrap().speed_error_mps.abs() < 0.5,
         "tracking the new set speed"
     );
-    assert!(changed.iter().any(|t| t.out.safety.set_speed_mps == Some(V0_MPS + 1.0)));
+    assert!(changed
+        .iter()
+        .any(|t| t.out.safety.set_speed_mps == Some(V0_MPS + 1.0)));
     // Cancel, then engage again: now the requested 1-DOF runs.
     rig.driver.request = 2.0;
     rig.step();
@@ -167,7 +169,11 @@ fn a_request_for_an_unavailable_structure_is_refused_and_reported() {
     assert!(!set.all_available());
     let why = set.get(Structure::TwoDof).unwrap_err();
     assert!(why.contains("UNSTABLE"), "{why}");
-    assert!(set.summary().contains("2dof is UNAVAILABLE"), "{}", set.summary());
+    assert!(
+        set.summary().contains("2dof is UNAVAILABLE"),
+        "{}",
+        set.summary()
+    );
 
     let mut rig = armed(&b);
     rig.driver.structure = 1.0;
@@ -180,10 +186,10 @@ fn a_request_for_an_unavailable_structure_is_refused_and_reported() {
     assert_eq!(p.out.safety.state, State::Standby, "no engage");
     assert_eq!(p.out.safety.refused, None, "the envelope never saw it");
     let after = [press.clone(), rig.run(100)].concat();
-    assert!(after.iter().all(|t| !t.cmd.active && t.cmd.throttle_pct == 0.0));
     assert!(after
         .iter()
-        .all(|t| t.out.safety.state == State::Standby));
+        .all(|t| !t.cmd.active && t.cmd.throttle_pct == 0.0));
+    assert!(after.iter().all(|t| t.out.safety.state == State::Standby));
     let s = status_from(&after, p.k);
     assert_eq!(s.state, State::Standby.code());
     assert_eq!(s.active_structure, 0);
@@ -279,9 +285,19 @@ fn check_config_reports_the_other_structure() {
         String::from_utf8_lossy(&out.stdout).into_owned()
     };
     let both = run(&[]);
-    assert!(both.contains("# ---- structure 1dof (chosen per engagement by CRUISE_CMD.STRUCTURE): available ----"), "{both}");
+    assert!(
+        both.contains(
+            "# ---- structure 1dof (chosen per engagement by CRUISE_CMD.STRUCTURE): available ----"
+        ),
+        "{both}"
+    );
     let one = run(&TWO_DOF_UNSTABLE);
-    assert!(one.contains("# ---- structure 2dof (chosen per engagement by CRUISE_CMD.STRUCTURE): UNAVAILABLE"), "{one}");
+    assert!(
+        one.contains(
+            "# ---- structure 2dof (chosen per engagement by CRUISE_CMD.STRUCTURE): UNAVAILABLE"
+        ),
+        "{one}"
+    );
     assert!(one.contains("UNSTABLE with the full plant"), "{one}");
 }
 
@@ -290,11 +306,22 @@ fn without_a_structure_signal_every_engage_runs_the_configured_structure() {
     let text = std::fs::read_to_string(harness::path("dbc/imcd.dbc")).unwrap();
     let lines: Vec<&str> = text
         .lines()
-        .filter(|l| !(l.contains(" STRUCTURE ") && l.contains("272")) && !l.starts_with(" SG_ STRUCTURE "))
+        // CRUISE_CMD's (272) comment and value table, and its SG_ line.
+        .filter(|l| {
+            let of_cruise = l.contains(" 272 STRUCTURE ") || l.starts_with(" SG_ STRUCTURE ");
+            !of_cruise
+        })
         .collect();
-    assert_eq!(text.lines().count() - lines.len(), 3, "SG_, CM_ and VAL_ of STRUCTURE");
+    assert_eq!(
+        text.lines().count() - lines.len(),
+        3,
+        "SG_, CM_ and VAL_ of STRUCTURE"
+    );
     let dbc = imcd::can::Dbc::parse(&lines.join("\n")).unwrap();
-    for (env, code) in [(&[("IMCD_CONTROL__STRUCTURE", "1dof")][..], 1), (&[][..], 2)] {
+    for (env, code) in [
+        (&[("IMCD_CONTROL__STRUCTURE", "1dof")][..], 1),
+        (&[][..], 2),
+    ] {
         let b = Built::load_with_dbc(SHIPPED, env, dbc.clone());
         assert!(!b.lp.inputs().has_structure());
         let mut rig = armed(&b);

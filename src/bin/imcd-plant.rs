@@ -15,8 +15,8 @@ use imcd::can::{Bus, Dbc, RxFilter};
 use imcd::daemon::files;
 use imcd::plant::csv_log::CsvLog;
 use imcd::plant::realtime::{install_stop_signals, MonotonicClock};
-use imcd::plant::scenario::CruiseStructure;
 use imcd::plant::runner::{forward_rx, run, ChannelInbox, DeadlineClock};
+use imcd::plant::scenario::CruiseStructure;
 use imcd::plant::{PlantNode, Scenario};
 use tracing::info;
 

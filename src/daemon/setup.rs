@@ -107,8 +107,7 @@ pub fn loop_setup(cfg: &Config) -> LoopSetup {
 pub fn prepare(cfg: &Config) -> Result<Prepared, PrepareError> {
     let configured = cfg.control.design.structure;
     let designed = prepare_structure(cfg, configured)?;
-    let other =
-        prepare_structure(cfg, structures::other(configured)).map_err(|e| e.reason());
+    let other = prepare_structure(cfg, structures::other(configured)).map_err(|e| e.reason());
     Ok(Prepared {
         structures: StructureSet::new(configured, designed, other),
         setup: loop_setup(cfg),

@@ -188,7 +188,10 @@ fn a_structure_refusal_is_named_and_unknown_structures_are_named_by_code() {
     ));
     let text = m.render(T0 + 100 * MS);
     assert!(text.contains("\nstructure    none\n"), "{text}");
-    assert!(text.contains("\nfaults       STRUCTURE_REFUSED\n"), "{text}");
+    assert!(
+        text.contains("\nfaults       STRUCTURE_REFUSED\n"),
+        "{text}"
+    );
     assert_eq!(structure_name(1), "1-DOF");
     assert_eq!(structure_name(3), "unknown (3)");
 }

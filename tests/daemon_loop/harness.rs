@@ -77,7 +77,8 @@ impl Built {
         )
         .unwrap_or_else(|e| panic!("{rel}: {e}"));
         let prepared = prepare(&cfg).unwrap_or_else(|e| panic!("{rel}: {e}"));
-        let lp = ControlLoop::new(&dbc, &prepared.structures, &prepared.setup).expect("loop builds");
+        let lp =
+            ControlLoop::new(&dbc, &prepared.structures, &prepared.setup).expect("loop builds");
         Built {
             cfg,
             prepared,

@@ -142,7 +142,7 @@ fn linear_thesis_scenario_on_vcan0_matches_the_simulation() {
     assert!((s.set_before_mps - sc.v0_mps).abs() < 0.011);
     let c = compare(
         &trace,
-        &design,
+        design,
         &marks,
         s.step_at_s,
         1.0,

@@ -108,7 +108,11 @@ impl<T: BusTx, R: BusRx> Peer<T, R> {
                 let c = self.encode(
                     2,
                     "CRUISE_CMD",
-                    &[("REQUEST", req), ("STRUCTURE", structure), ("SET_SPEED", set)],
+                    &[
+                        ("REQUEST", req),
+                        ("STRUCTURE", structure),
+                        ("SET_SPEED", set),
+                    ],
                 );
                 send(&self.tx, &c);
             }

@@ -183,7 +183,9 @@ impl std::str::FromStr for CruiseStructure {
         match s {
             "1dof" => Ok(CruiseStructure::OneDof),
             "2dof" => Ok(CruiseStructure::TwoDof),
-            _ => Err(format!("unknown structure '{s}' (expected one of: 1dof 2dof)")),
+            _ => Err(format!(
+                "unknown structure '{s}' (expected one of: 1dof 2dof)"
+            )),
         }
     }
 }
