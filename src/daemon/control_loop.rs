@@ -5,9 +5,10 @@
 //!
 //! Per tick:
 //! 1. [`BusInputs::snapshot`]: latest good values, validity, request edges.
-//! 2. While Active, the running structure's controller computes a command in deviation form around the engagement
-//!    point (speed y0, effort u0) toward the set speed the envelope accepted (as of the previous
-//!    tick: a set-speed change takes effect one period later); otherwise it is not stepped. The
+//! 2. While Active, the running structure's controller computes a command in deviation form
+//!    around the engagement point (speed y0, effort u0) toward the set speed the envelope
+//!    accepted (as of the previous tick: a set-speed change takes effect one period later);
+//!    otherwise it is not stepped. The
 //!    cruise frame's SET_SPEED itself is never the target: a refused set speed, or one shown
 //!    with REQUEST = none, must not move the vehicle. A fresh engage request from outside
 //!    Active first chooses the structure ([`super::structures`]): one with no valid design is

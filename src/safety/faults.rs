@@ -44,7 +44,8 @@ impl FaultBits {
     /// the daemon refused it before the envelope saw it (an event, not a fault; the envelope
     /// never sets it).
     pub const STRUCTURE_REFUSED: Self = Self(1 << 12);
-    /// Every bit that is a fault (all but [`FaultBits::BRAKE_PEDAL`]).
+    /// Every bit that is a fault (all but the events [`FaultBits::BRAKE_PEDAL`] and
+    /// [`FaultBits::STRUCTURE_REFUSED`]).
     pub const FAULTS: Self = Self(0b1111_1110_1111);
 
     const NAMES: [(Self, &'static str); 13] = [
