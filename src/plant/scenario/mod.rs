@@ -176,6 +176,30 @@ pub enum CruiseStructure {
     TwoDof,
 }
 
+impl std::str::FromStr for CruiseStructure {
+    type Err = String;
+    /// The scenario's words: `1dof` or `2dof`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "1dof" => Ok(CruiseStructure::OneDof),
+            "2dof" => Ok(CruiseStructure::TwoDof),
+            _ => Err(format!(
+                "unknown structure '{s}' (expected one of: 1dof 2dof)"
+            )),
+        }
+    }
+}
+
+/// The scenario's word, `1dof` or `2dof`.
+impl std::fmt::Display for CruiseStructure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            CruiseStructure::OneDof => "1dof",
+            CruiseStructure::TwoDof => "2dof",
+        })
+    }
+}
+
 impl CruiseStructure {
     /// The signal value.
     pub fn raw(self) -> f64 {
