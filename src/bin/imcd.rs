@@ -6,7 +6,7 @@
 use anyhow::Context;
 use clap::Parser;
 use imcd::daemon::config::{self, ConfigError, Overrides};
-use imcd::daemon::{check, exit, logging, run, setup};
+use imcd::daemon::{check, exit, logging, robust_check, run, setup};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -86,8 +86,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     if cli.check_config {
         // The DBC must carry every message and signal the loop uses.
         run::build_loop(&cfg, &prepared)?;
+        let robust = robust_check::robust_check(&cfg, &prepared)?;
         print!("{}", check::check_config_report(&cfg, &prepared));
+        print!("{}", check::robust_comment(&robust));
         return Ok(());
+    }
+    if cfg.control.require_robust {
+        robust_check::robust_check(&cfg, &prepared)?;
     }
     let _log =
         logging::init(cfg.telemetry.log_format, cli.verbose).context("cannot start logging")?;
@@ -119,9 +124,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 
 /// The status for an error, by its root cause's type.
 fn exit_status(e: &anyhow::Error) -> u8 {
-    if e.chain()
-        .any(|c| c.is::<ConfigError>() || c.is::<setup::PrepareError>())
-    {
+    if e.chain().any(|c| {
+        c.is::<ConfigError>()
+            || c.is::<setup::PrepareError>()
+            || c.is::<robust_check::RobustError>()
+    }) {
         return exit::CONFIG;
     }
     match e.downcast_ref::<run::RunError>() {

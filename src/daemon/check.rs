@@ -2,6 +2,7 @@
 
 use super::config::Config;
 use super::setup::Prepared;
+use crate::imc::robust::RobustReport;
 
 /// The `--check-config` report: the effective configuration as TOML, then the design report
 /// (models, Q, Q_D, noise amplification, closed-loop validation with the configured plant in
@@ -27,6 +28,24 @@ pub fn check_config_report(config: &Config, prepared: &Prepared) -> String {
         out.push_str(&format!(
             "# WARNING: noise amplification {:.3} above the thesis's limit of 20, allowed by control.allow_high_noise\n",
             prepared.report.validation.noise_amplification
+        ));
+    }
+    out
+}
+
+/// The robustness sweep's table as TOML comments, and a warning line when a point of the
+/// set is unstable (a refusal instead with `control.require_robust = true`, before this).
+pub fn robust_comment(report: &RobustReport) -> String {
+    let mut out = String::from("# ---- robustness (imcctl robust gives the same) ----\n");
+    for line in report.to_string().lines() {
+        out.push_str("# ");
+        out.push_str(line);
+        out.push('\n');
+    }
+    if !report.all_stable {
+        out.push_str(&format!(
+            "# WARNING: {} (set control.require_robust = true to refuse such a design)\n",
+            report.verdict()
         ));
     }
     out

@@ -16,6 +16,7 @@ pub mod histogram;
 pub mod logging;
 pub mod loop_thread;
 pub mod notify;
+pub mod robust_check;
 pub mod rt;
 pub mod run;
 mod rx_task;

@@ -92,7 +92,7 @@ pub fn prepare(cfg: &Config) -> Result<Prepared, PrepareError> {
             PrepareError::HighNoise { reason }
         } else {
             PrepareError::Unstable {
-                plant: spec.plant.to_string(),
+                plant: spec.plant_label(),
                 verdict: reason,
             }
         });

@@ -40,7 +40,7 @@ impl Design {
                 spec.rate_hz
             )));
         }
-        let plant = models::resolve(spec.plant, spec.order)?;
+        let plant = models::plant(spec)?;
         let model = models::resolve(spec.model, spec.order)?;
         let sp = design_q(&model, spec.lambda)?;
         let qd = match spec.structure {

@@ -13,6 +13,7 @@ pub mod models;
 pub mod noise;
 pub mod one_dof;
 pub mod report;
+pub mod robust;
 pub mod simulate;
 pub mod spec;
 pub mod two_dof;

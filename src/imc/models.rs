@@ -3,7 +3,8 @@
 //! Every model maps actuator effort u (eq 4.9's input, "plant units"; the daemon scales it to
 //! throttle/brake percent) to the speed deviation y in m/s around an operating point.
 
-use super::spec::ModelChoice;
+use super::spec::{DesignSpec, ModelChoice};
+use super::DesignError;
 use crate::lti::{LtiError, Tf};
 
 /// Eq 4.9 numerator, descending powers of s.
@@ -37,6 +38,70 @@ fn fixed(num: &[f64], den: &[f64]) -> Tf {
     Tf::from_descending(num, den).expect("constant model is well formed")
 }
 
+/// The most coefficients a polynomial given by the user may have (degree 20): the discrete
+/// loop's matrices grow with it, and past it the roots are not worth reading.
+pub const MAX_COEFFICIENTS: usize = 21;
+
+/// A plant given by its coefficients, highest power of s first (continuous time), checked:
+/// none empty, every one finite, non-zero leading coefficients, and strictly proper (the
+/// loop the daemon runs needs a plant with no direct feed-through). Each error is one line
+/// that names the polynomial and the coefficient.
+pub fn from_coefficients(num: &[f64], den: &[f64]) -> Result<Tf, DesignError> {
+    let bad = |m: String| Err(DesignError::Parameter(m));
+    for (what, c) in [("numerator", num), ("denominator", den)] {
+        if c.is_empty() {
+            return bad(format!("plant {what}: no coefficients"));
+        }
+        if c.len() > MAX_COEFFICIENTS {
+            return bad(format!(
+                "plant {what}: {} coefficients, at most {MAX_COEFFICIENTS} (degree {})",
+                c.len(),
+                MAX_COEFFICIENTS - 1
+            ));
+        }
+        if let Some((i, x)) = c.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return bad(format!(
+                "plant {what}: coefficient {} is {x}, not a finite number",
+                i + 1
+            ));
+        }
+        if c[0] == 0.0 {
+            return bad(format!(
+                "plant {what}: the leading coefficient (highest power of s first) is zero"
+            ));
+        }
+    }
+    if num.len() > den.len() {
+        return bad(format!(
+            "plant is improper: numerator degree {} above denominator degree {}",
+            num.len() - 1,
+            den.len() - 1
+        ));
+    }
+    if num.len() == den.len() {
+        return bad(format!(
+            "plant is not strictly proper (numerator and denominator both of degree {}): the loop needs a plant with no direct feed-through",
+            den.len() - 1
+        ));
+    }
+    Ok(Tf::from_descending(num, den)?)
+}
+
+/// The plant in the loop that `spec` asks for: its coefficients when given, else the named
+/// model.
+pub fn plant(spec: &DesignSpec) -> Result<Tf, DesignError> {
+    match (&spec.plant_num, &spec.plant_den) {
+        (Some(n), Some(d)) => from_coefficients(n, d),
+        (None, None) => Ok(resolve(spec.plant, spec.order)?),
+        (Some(_), None) => Err(DesignError::Parameter(
+            "plant numerator given without a denominator (give both, or neither)".into(),
+        )),
+        (None, Some(_)) => Err(DesignError::Parameter(
+            "plant denominator given without a numerator (give both, or neither)".into(),
+        )),
+    }
+}
+
 /// The model a choice names; `routh` and `pade` reduce the full plant to `order`.
 pub fn resolve(choice: ModelChoice, order: usize) -> Result<Tf, LtiError> {
     match choice {
@@ -59,6 +124,42 @@ mod tests {
         let listing = listing().dc_gain().unwrap();
         assert!((full - 0.0783 / 0.0424).abs() < 1e-12);
         assert!((full / listing - 14.40).abs() < 0.01);
+    }
+
+    #[test]
+    fn coefficients_give_the_plant_and_bad_ones_a_one_line_error() {
+        let g = from_coefficients(&FULL_NUM, &FULL_DEN).unwrap();
+        assert_eq!(g, full());
+        let cases: [(&[f64], &[f64], &str); 7] = [
+            (&[], &[1.0, 1.0], "plant numerator: no coefficients"),
+            (&[1.0], &[], "plant denominator: no coefficients"),
+            (
+                &[1.0],
+                &[1.0, f64::NAN],
+                "plant denominator: coefficient 2 is NaN",
+            ),
+            (
+                &[f64::INFINITY],
+                &[1.0, 1.0],
+                "plant numerator: coefficient 1 is inf",
+            ),
+            (
+                &[1.0],
+                &[0.0, 1.0, 1.0],
+                "plant denominator: the leading coefficient",
+            ),
+            (
+                &[1.0, 0.0, 1.0],
+                &[1.0, 1.0],
+                "plant is improper: numerator degree 2 above denominator degree 1",
+            ),
+            (&[1.0, 1.0], &[1.0, 2.0], "plant is not strictly proper"),
+        ];
+        for (n, d, want) in cases {
+            let e = from_coefficients(n, d).unwrap_err().to_string();
+            assert!(e.starts_with(want), "{n:?}/{d:?}: {e}");
+            assert!(!e.contains('\n'));
+        }
     }
 
     #[test]

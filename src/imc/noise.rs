@@ -22,7 +22,14 @@ pub fn noise_amplification(h: &Tf) -> Option<f64> {
 /// golden-section search refines it; for a biproper H the high-frequency limit is included
 /// exactly from the leading coefficients.
 pub fn peak_gain(h: &Tf) -> f64 {
-    let mag = |w: f64| h.freq_response(w).norm();
+    let high = (h.relative_degree() == 0).then(|| (h.num().leading() / h.den().leading()).abs());
+    peak_of(&|w| h.freq_response(w).norm(), high)
+}
+
+/// max over w >= 0 of `mag(w)` on the grid and search of [`peak_gain`], and `high_freq_limit`
+/// (the limit w -> infinity) when there is one: for responses no polynomial holds (a transport
+/// delay).
+pub fn peak_of(mag: &dyn Fn(f64) -> f64, high_freq_limit: Option<f64>) -> f64 {
     let (lo, hi, per_decade) = (-5.0_f64, 6.0_f64, 40);
     let n = ((hi - lo) * per_decade as f64) as usize;
     let grid: Vec<f64> = (0..=n)
@@ -52,8 +59,8 @@ pub fn peak_gain(h: &Tf) -> f64 {
         }
     }
     m_best = m_best.max(mag((0.5 * (a + b)).exp()));
-    if h.relative_degree() == 0 {
-        m_best = m_best.max((h.num().leading() / h.den().leading()).abs());
+    if let Some(limit) = high_freq_limit {
+        m_best = m_best.max(limit);
     }
     m_best
 }

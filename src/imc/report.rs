@@ -200,7 +200,7 @@ impl fmt::Display for DesignReport {
                 String::new()
             },
             s.model,
-            s.plant
+            s.plant_label()
         )?;
         writeln!(
             f,

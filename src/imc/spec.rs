@@ -61,8 +61,16 @@ pub enum Cancel {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DesignSpec {
-    /// The model of the vehicle in the loop (the "true" plant for validation and simulation).
+    /// The model of the vehicle in the loop (the "true" plant for validation and simulation);
+    /// not used when [`DesignSpec::plant_num`] and [`DesignSpec::plant_den`] are given.
     pub plant: ModelChoice,
+    /// The plant in the loop given by its numerator coefficients, highest power of s first
+    /// (continuous time); with `plant_den`, it takes the place of `plant`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant_num: Option<Vec<f64>>,
+    /// The plant's denominator coefficients, highest power of s first.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant_den: Option<Vec<f64>>,
     /// The controller's internal model G_m.
     pub model: ModelChoice,
     /// Order of the reduced model when `model` is `routh` or `pade`.
@@ -109,6 +117,8 @@ impl Preset {
     pub fn spec(self) -> DesignSpec {
         let base = DesignSpec {
             plant: ModelChoice::Full,
+            plant_num: None,
+            plant_den: None,
             model: ModelChoice::Listing,
             order: 2,
             structure: Structure::OneDof,
@@ -137,6 +147,16 @@ impl Preset {
                 cancel: Cancel::Slowest,
                 ..base
             },
+        }
+    }
+}
+
+impl DesignSpec {
+    /// The plant in the loop, in words: the named model, or the coefficients.
+    pub fn plant_label(&self) -> String {
+        match (&self.plant_num, &self.plant_den) {
+            (Some(n), Some(d)) => format!("{n:?}/{d:?}"),
+            _ => self.plant.to_string(),
         }
     }
 }

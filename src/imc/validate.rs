@@ -112,7 +112,7 @@ pub fn validate(design: &Design) -> Report {
     let noise_ok = design.noise_amplification < NOISE_LIMIT;
 
     let mut warnings = Vec::new();
-    let plant = design.spec.plant;
+    let plant = design.spec.plant_label();
     let how = |d: &DiscreteCheck| {
         format!(
             "as the daemon runs it (Tustin controller at {} Hz, ZOH plant, {}-sample delay): discrete spectral radius {}, {} pole z = {} {} {}j (|z| {}, s = {:.4}{:+.4}j 1/s)",
@@ -248,7 +248,12 @@ fn sort_slowest_first(p: &mut [Complex64]) {
 
 /// Gain and phase margins from a log-frequency sweep with bisection at each crossing.
 pub fn margins(design: &Design) -> Margins {
-    let l = |w: f64| loop_gain(design, w);
+    margins_of(&|w| loop_gain(design, w))
+}
+
+/// The margins of any loop transfer function given pointwise, `l(w) = L(jw)` (e.g. with a
+/// transport delay's e^{-jw theta}, which no polynomial holds), on 1e-4..1e4 rad/s.
+pub fn margins_of(l: &dyn Fn(f64) -> Complex64) -> Margins {
     let per_decade = 60;
     let (lo, hi) = (-4.0_f64, 4.0_f64);
     let n = ((hi - lo) * per_decade as f64) as usize;

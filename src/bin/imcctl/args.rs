@@ -15,8 +15,15 @@ pub struct DesignArgs {
     #[arg(long, conflicts_with = "preset")]
     pub config: Option<PathBuf>,
     /// The model in the loop: full (eq 4.9), listing or eq4.10.
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["plant_num", "plant_den"])]
     pub plant: Option<ModelChoice>,
+    /// The plant in the loop by its numerator coefficients "b_m ... b_0", highest power of s
+    /// first (continuous time; with --plant-den, in place of --plant).
+    #[arg(long = "plant-num", value_name = "COEFFS", allow_hyphen_values = true)]
+    pub plant_num: Option<String>,
+    /// The plant's denominator coefficients "a_n ... a_0", highest power of s first.
+    #[arg(long = "plant-den", value_name = "COEFFS", allow_hyphen_values = true)]
+    pub plant_den: Option<String>,
     /// The internal model: full, listing, eq4.10, routh or pade (reductions of full to --order).
     #[arg(long)]
     pub model: Option<ModelChoice>,
@@ -62,6 +69,20 @@ impl DesignArgs {
         };
         if let Some(v) = self.plant {
             s.plant = v;
+            s.plant_num = None;
+            s.plant_den = None;
+        }
+        match (&self.plant_num, &self.plant_den) {
+            (Some(n), Some(d)) => {
+                s.plant_num = Some(coefficients("--plant-num", n)?);
+                s.plant_den = Some(coefficients("--plant-den", d)?);
+            }
+            (None, None) => {}
+            _ => {
+                return Err(
+                    BadInput("--plant-num and --plant-den go together: give both".into()).into(),
+                )
+            }
         }
         if let Some(v) = self.model {
             s.model = v;
@@ -90,8 +111,28 @@ impl DesignArgs {
         if let Some(v) = self.rate {
             s.rate_hz = v;
         }
+        if s.plant_num.is_some() || s.plant_den.is_some() {
+            // Named here, not in the design: a bad plant is the user's input (exit 2).
+            imcd::imc::models::plant(&s).map_err(|e| BadInput(e.to_string()))?;
+        }
         Ok((s, allow_high_noise))
     }
+}
+
+/// Input the user must fix (bad coefficients): `imcctl` exits 2 for it, as for a bad flag.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+/// "b_m ... b_0": numbers separated by spaces or commas.
+fn coefficients(flag: &str, text: &str) -> Result<Vec<f64>, BadInput> {
+    text.split(|c: char| c.is_whitespace() || c == ',')
+        .filter(|t| !t.is_empty())
+        .map(|t| {
+            t.parse::<f64>()
+                .map_err(|_| BadInput(format!("{flag}: '{t}' is not a number")))
+        })
+        .collect()
 }
 
 /// The `[control]` table of a daemon config file, as a design request, with its
@@ -108,6 +149,7 @@ fn control_section(path: &std::path::Path) -> anyhow::Result<(DesignSpec, bool)>
         None => toml::Table::new(),
     };
     control.remove("allow_unstable");
+    control.remove("require_robust");
     let allow_high_noise = match control.remove("allow_high_noise") {
         None => false,
         Some(toml::Value::Boolean(b)) => b,

@@ -49,7 +49,10 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     }
     let title = format!(
         "Fig 4.2: {} model, lambda {} s, lambda_d {} s, {} plant",
-        base.model, base.lambda, base.lambda_d, base.plant
+        base.model,
+        base.lambda,
+        base.lambda_d,
+        base.plant_label()
     );
     plot_traces(&traces, &args.out, &title, (1200, 800))?;
     println!("wrote {}", args.out.display());

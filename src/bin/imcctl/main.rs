@@ -14,6 +14,7 @@ mod files;
 mod monitor;
 mod plot;
 mod replay;
+mod robust;
 mod sim;
 mod summary;
 
@@ -34,6 +35,9 @@ enum Command {
     Design(design::Args),
     /// Simulate the closed loop and write a t,r,y,u,d CSV.
     Sim(sim::Args),
+    /// Sweep the design over an uncertainty set of the plant (gain, the lightly damped pair's
+    /// frequency and damping, delay): stability, margins, load IAE, recovery, noise per corner.
+    Robust(robust::Args),
     /// The thesis's Fig 4.2 in one command: the design as 1-DOF and 2-DOF, simulated and plotted.
     Fig42(fig42::Args),
     /// Plot trace CSVs (y and r over time, u below) as a PNG.
@@ -72,6 +76,7 @@ fn main() {
     let result = match cli.command {
         Command::Design(a) => design::run(a),
         Command::Sim(a) => sim::run(a),
+        Command::Robust(a) => robust::run(a),
         Command::Plot(a) => plot::run(a),
         Command::Fig42(a) => fig42::run(a),
         Command::Replay(a) => replay::run(a),
@@ -88,7 +93,8 @@ fn main() {
         Ok(code) => std::process::exit(code),
         Err(e) => {
             eprintln!("imcctl: {e:#}");
-            std::process::exit(1);
+            let bad_input = e.chain().any(|c| c.is::<args::BadInput>());
+            std::process::exit(if bad_input { 2 } else { 1 });
         }
     }
 }

@@ -108,7 +108,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             spec.qd_rule,
             spec.lambda,
             spec.lambda_d,
-            spec.plant,
+            spec.plant_label(),
             spec.model,
             spec.rate_hz
         );

@@ -1,5 +1,9 @@
 //! `[control]`: a [`DesignSpec`] in the words `imcctl design` takes, plus `allow_unstable` and
-//! `allow_high_noise`, the two explicit acceptances of a design validation refuses.
+//! `allow_high_noise`, the two explicit acceptances of a design validation refuses, and
+//! `require_robust`, which turns the robustness sweep's warning into a refusal.
+//!
+//! The plant in the loop is `plant` (a named model) or, when both are given, `plant_num` and
+//! `plant_den` (coefficients, highest power of s first), which take its place.
 //!
 //! Keys left out come from `preset` (default `recommended`), so `[control] preset =
 //! "thesis-2dof"` alone is a complete section. `rate_hz` may be left out: the controller is
@@ -21,6 +25,9 @@ pub struct ControlConfig {
     /// Run a design whose noise amplification is above the thesis's limit of 20 (logged as an
     /// error at start).
     pub allow_high_noise: bool,
+    /// Refuse (exit 78) a design with an unstable corner in the default uncertainty set of
+    /// [`crate::imc::robust`] instead of warning about it.
+    pub require_robust: bool,
 }
 
 /// `[control]` as written: every key optional, so the preset can fill the gaps.
@@ -31,7 +38,10 @@ pub(super) struct ControlFile {
     preset: Option<Preset>,
     allow_unstable: Option<bool>,
     allow_high_noise: Option<bool>,
+    require_robust: Option<bool>,
     plant: Option<ModelChoice>,
+    plant_num: Option<Vec<f64>>,
+    plant_den: Option<Vec<f64>>,
     model: Option<ModelChoice>,
     order: Option<usize>,
     structure: Option<Structure>,
@@ -69,6 +79,8 @@ impl ControlFile {
         // instead of being silently unconfigurable.
         let design = DesignSpec {
             plant: self.plant.unwrap_or(base.plant),
+            plant_num: self.plant_num.or(base.plant_num),
+            plant_den: self.plant_den.or(base.plant_den),
             model: self.model.unwrap_or(base.model),
             order: self.order.unwrap_or(base.order),
             structure: self.structure.unwrap_or(base.structure),
@@ -79,10 +91,15 @@ impl ControlFile {
             qd_order: self.qd_order.or(base.qd_order),
             rate_hz: loop_rate_hz,
         };
+        if design.plant_num.is_some() || design.plant_den.is_some() {
+            crate::imc::models::plant(&design)
+                .map_err(|e| ConfigError::invalid("control.plant_num/plant_den", e.to_string()))?;
+        }
         Ok(ControlConfig {
             design,
             allow_unstable: self.allow_unstable.unwrap_or(false),
             allow_high_noise: self.allow_high_noise.unwrap_or(false),
+            require_robust: self.require_robust.unwrap_or(false),
         })
     }
 }
