@@ -535,3 +535,232 @@ impl fmt::Display for RobustReport {
         writeln!(f, "{}", self.verdict())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::imc::closed_loop::ClosedLoop;
+    use crate::imc::models::{self, LISTING_DEN, LISTING_NUM};
+    use crate::imc::spec::{DesignSpec, ModelChoice, Preset, Structure};
+    use crate::imc::validate::margins;
+    use std::f64::consts::PI;
+
+    /// 1-DOF IMC with the plant equal to the listing model (given by coefficients), at 100 Hz.
+    /// The filter is first order (relative degree 1), so C = F/(G_m (1 - F)) and the nominal
+    /// loop is L = 1/(lambda s): with a delay theta, L = e^{-s theta}/(lambda s), whose phase
+    /// margin is 90 deg - theta/lambda rad, whose gain margin is pi lambda/(2 theta) (phase
+    /// crossover at w = pi/(2 theta)) and whose delay margin is pi lambda / 2.
+    fn listing_1dof(lambda: f64) -> Design {
+        Design::new(&DesignSpec {
+            plant_num: Some(LISTING_NUM.to_vec()),
+            plant_den: Some(LISTING_DEN.to_vec()),
+            model: ModelChoice::Listing,
+            structure: Structure::OneDof,
+            lambda,
+            ..Preset::Recommended.spec()
+        })
+        .unwrap()
+    }
+
+    fn corner(d: &Design, p: Perturbation) -> Corner {
+        let pair = lightly_damped_pair(&d.plant);
+        evaluate(d, pair.as_ref(), p, p.name()).unwrap()
+    }
+
+    #[test]
+    fn the_pair_of_eq_4_9_moves_alone_and_the_dc_gain_by_the_gain_factor() {
+        let g = models::full();
+        let pair = lightly_damped_pair(&g).unwrap();
+        // Eq 4.9's lightly damped pair: -0.0037041 +/- 0.24677j.
+        assert!((pair.pole[0] + 0.0037041).abs() < 1e-6, "{pair:?}");
+        assert!((pair.pole[1] - 0.24677).abs() < 1e-5, "{pair:?}");
+        let p = Perturbation {
+            gain: 1.2,
+            freq: 0.8,
+            damping: 2.0,
+            delay_samples: 0,
+        };
+        let moved = perturbed_plant(&g, Some(&pair), &p).unwrap();
+        let dc = moved.dc_gain().unwrap();
+        assert!((dc - 1.2 * 0.0783 / 0.0424).abs() < 1e-9, "{dc}");
+        let (wn, z) = (0.8 * pair.wn_rad_s, 2.0 * pair.zeta);
+        let want_pair = Complex64::new(-z * wn, wn * (1.0 - z * z).sqrt());
+        let poles = moved.poles();
+        let near = |w: Complex64, set: &[Complex64]| {
+            set.iter()
+                .map(|p| (p - w).norm())
+                .fold(f64::INFINITY, f64::min)
+        };
+        assert!(near(want_pair, &poles) < 1e-9, "{poles:?}");
+        assert!(near(want_pair.conj(), &poles) < 1e-9, "{poles:?}");
+        // The other two poles of eq 4.9 stay where they were.
+        for q in g.poles().into_iter().filter(|q| q.im.abs() < 0.2) {
+            assert!(near(q, &poles) < 1e-9, "{q} not in {poles:?}");
+        }
+        // The zeros do not move either.
+        for q in g.zeros() {
+            assert!(near(q, &moved.zeros()) < 1e-9);
+        }
+    }
+
+    #[test]
+    fn delay_margin_phase_and_gain_margins_match_the_closed_form() {
+        let lambda = 0.2;
+        let d = listing_1dof(lambda);
+        let ts = d.period_s();
+        // Delay margin pi lambda / 2 = 0.314 s = 31.4 samples; the ZOH adds about half a
+        // sample, so the loop that runs crosses between 30 and 31: 29 is stable, 33 is not.
+        assert!(corner(&d, Perturbation::nominal(29)).stable);
+        let c = corner(&d, Perturbation::nominal(33));
+        assert!(
+            !c.stable && c.spectral_radius > 1.0,
+            "{}",
+            c.spectral_radius
+        );
+        for n in [0_usize, 5, 20, 29] {
+            let theta = n as f64 * ts;
+            let c = corner(&d, Perturbation::nominal(n));
+            assert!(c.stable);
+            let pm = c.margins.phase_margin_deg.unwrap();
+            let want_pm = 90.0 - (theta / lambda).to_degrees();
+            assert!((pm - want_pm).abs() < 1e-3, "{n}: {pm} vs {want_pm}");
+            let wc = c.margins.gain_crossover_rad_s.unwrap();
+            assert!((wc - 1.0 / lambda).abs() < 1e-6, "{wc}");
+            match c.margins.gain_margin_db {
+                None => assert_eq!(n, 0),
+                Some(gm) => {
+                    let want = 20.0 * (PI * lambda / (2.0 * theta)).log10();
+                    assert!((gm - want).abs() < 1e-3, "{n}: {gm} vs {want}");
+                }
+            }
+        }
+        // With no delay and G = G_m the command sees -Q times the noise: the peak is Q's
+        // high-frequency gain 1/(0.01353 lambda).
+        let c = corner(&d, Perturbation::nominal(0));
+        let want = 1.0 / (0.01353 * lambda);
+        assert!(
+            (c.noise_gain_peak - want).abs() < 1e-6 * want,
+            "{}",
+            c.noise_gain_peak
+        );
+        assert!((c.noise_gain_peak - d.noise_gain_peak).abs() < 1e-9 * want);
+    }
+
+    #[test]
+    fn a_gain_above_the_nominal_gain_margin_is_unstable_and_below_it_stable() {
+        for spec in [
+            Preset::Recommended.spec(),
+            DesignSpec {
+                lambda_d: 0.5,
+                ..Preset::Recommended.spec()
+            },
+        ] {
+            let d = Design::new(&spec).unwrap();
+            let gm_db = margins(&d).gain_margin_db.expect("a finite gain margin");
+            let k = 10f64.powf(gm_db / 20.0);
+            let at = |gain: f64| {
+                corner(
+                    &d,
+                    Perturbation {
+                        gain,
+                        ..Perturbation::nominal(0)
+                    },
+                )
+            };
+            assert!(at(0.97 * k).stable, "GM {gm_db} dB: x{} stable", 0.97 * k);
+            let above = at(1.03 * k);
+            assert!(!above.stable, "GM {gm_db} dB: x{} unstable", 1.03 * k);
+        }
+    }
+
+    #[test]
+    fn the_thesis_2dof_design_has_unstable_corners_as_the_characteristic_polynomial_says() {
+        // The sweep's verdict (eigenvalues of the discrete loop) against the continuous
+        // closed loop's characteristic polynomial with the moved plant, where the two are
+        // clearly on one side of the boundary (no delay, |radius - 1| > 1e-4).
+        let mut unstable = 0;
+        let mut compared = 0;
+        for preset in [Preset::Thesis1dof, Preset::Thesis2dof] {
+            let d = Design::new(&preset.spec()).unwrap();
+            let r = sweep(&d, &UncertaintySet::default()).unwrap();
+            assert_eq!(r.corners.len(), 16);
+            for c in r
+                .corners
+                .iter()
+                .filter(|c| c.perturbation.delay_samples == 0)
+            {
+                let g = Tf::from_descending(&c.plant_num, &c.plant_den).unwrap();
+                let cl = ClosedLoop::new(&Design {
+                    plant: g,
+                    ..d.clone()
+                });
+                let re_max = cl
+                    .poles()
+                    .iter()
+                    .map(|p| p.re)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                let s_re = c.spectral_radius.ln() / d.period_s();
+                // The ZOH's half sample moves marginal cases: judge the clear ones only.
+                if s_re.abs() > 0.02 && re_max.abs() > 0.02 {
+                    assert_eq!(c.stable, re_max < 0.0, "{preset}: {}", c.name);
+                    compared += 1;
+                }
+            }
+            if preset == Preset::Thesis2dof {
+                assert!(!r.all_stable);
+                unstable = r.unstable().len();
+                assert!(r.verdict().starts_with("UNSTABLE"));
+                assert!(r
+                    .verdict()
+                    .contains("gain +20% freq +20% damping x0.50 delay 2"));
+            } else {
+                assert!(r.all_stable, "{}", r.verdict());
+            }
+        }
+        assert!(unstable > 0);
+        assert!(compared >= 8, "{compared}");
+    }
+
+    #[test]
+    fn a_plant_with_no_complex_pair_is_swept_over_gain_and_delay_only() {
+        let d = Design::new(&DesignSpec {
+            plant_num: Some(vec![2.0]),
+            plant_den: Some(vec![1.0, 3.0, 2.0]),
+            ..Preset::Recommended.spec()
+        })
+        .unwrap();
+        let r = sweep(&d, &UncertaintySet::default()).unwrap();
+        assert!(r.pair.is_none());
+        assert_eq!(r.corners.len(), 4);
+        assert!(r.set_line().contains("no complex pole pair"));
+        assert!(r
+            .corners
+            .iter()
+            .all(|c| c.perturbation.freq == 1.0 && c.perturbation.damping == 1.0));
+    }
+
+    #[test]
+    fn ranges_outside_the_set_are_refused() {
+        for set in [
+            UncertaintySet {
+                gain_pct: 100.0,
+                ..UncertaintySet::default()
+            },
+            UncertaintySet {
+                freq_pct: f64::NAN,
+                ..UncertaintySet::default()
+            },
+            UncertaintySet {
+                damping_pct: -1.0,
+                ..UncertaintySet::default()
+            },
+            UncertaintySet {
+                delay_samples: MAX_SWEEP_DELAY_SAMPLES + 1,
+                ..UncertaintySet::default()
+            },
+        ] {
+            assert!(set.check().is_err(), "{set:?}");
+        }
+        assert!(UncertaintySet::default().check().is_ok());
+    }
+}
