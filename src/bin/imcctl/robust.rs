@@ -12,13 +12,28 @@ pub struct Args {
     #[command(flatten)]
     design: DesignArgs,
     /// DC gain uncertainty, +- percent (0 up to below 100).
-    #[arg(long = "gain", value_name = "PCT", default_value_t = 20.0)]
+    #[arg(
+        long = "gain",
+        value_name = "PCT",
+        allow_hyphen_values = true,
+        default_value_t = 20.0
+    )]
     gain_pct: f64,
     /// Natural frequency uncertainty of the lightly damped pair, +- percent (0 up to below 100).
-    #[arg(long = "freq", value_name = "PCT", default_value_t = 20.0)]
+    #[arg(
+        long = "freq",
+        value_name = "PCT",
+        allow_hyphen_values = true,
+        default_value_t = 20.0
+    )]
     freq_pct: f64,
     /// Damping uncertainty of the pair: x(1 + PCT/100)^(+-1); 100 is x0.5..x2.
-    #[arg(long = "damping", value_name = "PCT", default_value_t = 100.0)]
+    #[arg(
+        long = "damping",
+        value_name = "PCT",
+        allow_hyphen_values = true,
+        default_value_t = 100.0
+    )]
     damping_pct: f64,
     /// Largest transport delay, loop periods (the sweep takes 0 and N).
     #[arg(long = "delay-samples", value_name = "N", default_value_t = 2)]
