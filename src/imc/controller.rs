@@ -22,6 +22,7 @@
 //! units); [`Controller::reset`] zeroes every state, so engaging is bumpless.
 
 use super::design::Design;
+use super::spec::AntiWindup;
 use super::DesignError;
 use crate::lti::{c2d_tustin_ss, DiscreteSsState, Ss, Tf};
 
@@ -33,7 +34,10 @@ pub struct Controller {
     model: DiscreteSsState,
     /// 1 / (1 - q0 qd0 m0), fixed at construction.
     inv_kappa: f64,
-    pending: Option<(f64, f64)>,
+    /// Whether Q is conditioned on the applied command.
+    conditioned: bool,
+    /// (r, y, u computed) of the step awaiting its commit.
+    pending: Option<(f64, f64, f64)>,
 }
 
 /// What the controller computed in one step (for telemetry and tests).
@@ -69,11 +73,15 @@ impl Controller {
                     .into(),
             ));
         }
+        // Tustin gives Q a non-zero feed-through q0, which conditioning divides by.
+        let conditioned =
+            design.spec.anti_windup == AntiWindup::Conditioned && q.feedthrough().abs() > 1e-300;
         Ok(Controller {
             q,
             qd,
             model,
             inv_kappa: 1.0 / kappa,
+            conditioned,
             pending: None,
         })
     }
@@ -98,7 +106,7 @@ impl Controller {
             .map_or((0.0, 1.0), |f| (f.free_output(), f.feedthrough()));
         let (q_free, q0) = (self.q.free_output(), self.q.feedthrough());
         let u = (q_free + q0 * (r - qd_free - qd0 * (y - m_free))) * self.inv_kappa;
-        self.pending = Some((r, y));
+        self.pending = Some((r, y, u));
         // Rounding aside, the solved u satisfies the loop equations exactly.
         debug_assert!({
             let dhat = y - (m_free + m0 * u);
@@ -111,14 +119,22 @@ impl Controller {
     /// Advances every state with the command that was applied (plant units). Returns what the
     /// step computed. Without a preceding [`compute`](Self::compute) it does nothing.
     pub fn commit(&mut self, u_applied: f64) -> Option<StepTrace> {
-        let (r, y) = self.pending.take()?;
+        let (r, y, u) = self.pending.take()?;
         let y_m = self.model.commit(u_applied);
         let dhat = y - y_m;
         let qd_out = match &mut self.qd {
             Some(f) => f.commit(dhat),
             None => dhat,
         };
-        self.q.commit(r - qd_out);
+        // Conditioning (Hanus): the input e_r with q_free + q0 e_r = u_applied, the realisable
+        // one. When the command was applied as computed, e_r is r - qd_out up to rounding;
+        // the plain input is kept then, so the two options are the same to the bit.
+        let e = if self.conditioned && u_applied != u {
+            (u_applied - self.q.free_output()) / self.q.feedthrough()
+        } else {
+            r - qd_out
+        };
+        self.q.commit(e);
         Some(StepTrace {
             model_output: y_m,
             disturbance_estimate: dhat,
@@ -238,6 +254,141 @@ mod tests {
                 tr.disturbance_estimate
             );
         }
+    }
+
+    /// 1-DOF IMC of G = G_m = 1/(tau s + 1) at 1 kHz with the given anti-windup.
+    fn first_order(tau: f64, lambda: f64, anti_windup: AntiWindup) -> Design {
+        let g = Tf::from_descending(&[1.0], &[tau, 1.0]).unwrap();
+        let q = crate::imc::one_dof::design_q(&g, lambda).unwrap();
+        Design {
+            spec: DesignSpec {
+                structure: Structure::OneDof,
+                lambda,
+                rate_hz: 1000.0,
+                anti_windup,
+                ..Preset::Thesis1dof.spec()
+            },
+            plant: g.clone(),
+            model: g,
+            q: q.q,
+            filter_order: 1,
+            g_plus: q.g_plus,
+            qd: None,
+            noise_amplification: 1.0,
+            noise_gain_peak: 1.0,
+        }
+    }
+
+    #[test]
+    fn conditioning_restarts_the_reference_from_the_plant_as_the_closed_form_says() {
+        // G = G_m = 1/(tau s + 1), Q = (tau s + 1)/(lambda s + 1) = tau/lambda + (1 -
+        // tau/lambda) x with x = e/(lambda s + 1); tau = 5, lambda = 0.5, a unit set-point
+        // step, the command clamped at 2. Conditioned: Q is driven by the e_r with
+        // Q's output = u_applied, which makes x' = (u_applied - x)/tau: x is the model's
+        // output. So y = 2 (1 - e^{-t/tau}) while u = 10 - 9 x > 2, i.e. until
+        // t1 = tau ln(9/5), then y = 1 - (1/9) e^{-(t - t1)/lambda}. With the model
+        // anti-windup x = 1 - e^{-t/lambda} runs on regardless, the command leaves the clamp
+        // at ln(9)/2 s with the plant behind it, and the plant closes the gap at its own
+        // pace, tau: at 10 s it is still more than 5 % short.
+        use crate::imc::simulate::{simulate, DisturbanceKind, Scenario};
+        let sc = Scenario {
+            duration_s: 10.0,
+            disturbance: DisturbanceKind::None,
+            u_max: Some(2.0),
+            ..Scenario::default()
+        };
+        let (tau, lambda) = (5.0_f64, 0.5_f64);
+        let t1 = tau * (9.0_f64 / 5.0).ln();
+        let (o, _) = simulate(&first_order(tau, lambda, AntiWindup::Conditioned), &sc).unwrap();
+        for k in 0..o.t.len() {
+            let t = o.t[k];
+            let want = if t < t1 {
+                2.0 * (1.0 - (-t / tau).exp())
+            } else {
+                1.0 - (-(t - t1) / lambda).exp() / 9.0
+            };
+            assert!((o.y[k] - want).abs() < 5e-3, "t {t}: {} vs {want}", o.y[k]);
+        }
+        let (m, _) = simulate(&first_order(tau, lambda, AntiWindup::Model), &sc).unwrap();
+        let last = m.y.len() - 1;
+        assert!(
+            1.0 - m.y[last] > 0.05,
+            "model anti-windup at 10 s: {}",
+            m.y[last]
+        );
+        // Both leave the clamp where the closed forms say.
+        let leaves = |o: &crate::imc::simulate::SimOutput| {
+            o.t[o.u.iter().position(|u| *u < 2.0 - 1e-9).unwrap()]
+        };
+        assert!((leaves(&o) - t1).abs() < 0.01, "{}", leaves(&o));
+        assert!(
+            (leaves(&m) - 9f64.ln() / 2.0).abs() < 0.01,
+            "{}",
+            leaves(&m)
+        );
+    }
+
+    #[test]
+    fn conditioned_and_model_anti_windup_are_identical_without_saturation() {
+        use crate::imc::simulate::{simulate, Scenario};
+        for base in [
+            Preset::Recommended.spec(),
+            Preset::Thesis1dof.spec(),
+            Preset::Thesis2dof.spec(),
+        ] {
+            for u_max in [None, Some(1e9)] {
+                let sc = Scenario {
+                    u_max,
+                    ..Scenario::default()
+                };
+                let run = |anti_windup| {
+                    let d = Design::new(&DesignSpec {
+                        anti_windup,
+                        ..base.clone()
+                    })
+                    .unwrap();
+                    simulate(&d, &sc).unwrap()
+                };
+                let (a, fa) = run(AntiWindup::Model);
+                let (b, fb) = run(AntiWindup::Conditioned);
+                assert_eq!(a, b, "{base:?}");
+                assert_eq!(fa, fb);
+            }
+        }
+    }
+
+    #[test]
+    fn conditioned_anti_windup_recovers_after_saturation_where_the_model_one_does_not() {
+        // The case: lambda = lambda_d = 1, Q_D order 2, command clamped to +-1.5, a
+        // load of 1.8 at 45 s (the steady command 1/1.8467 - 1.8 = -1.26 is inside the clamp,
+        // so the loop can recover; the transient saturates).
+        use crate::imc::simulate::{simulate, Scenario};
+        let sc = Scenario {
+            disturbance_size: 1.8,
+            u_min: Some(-1.5),
+            u_max: Some(1.5),
+            ..Scenario::default()
+        };
+        let run = |anti_windup| {
+            let d = Design::new(&DesignSpec {
+                lambda: 1.0,
+                lambda_d: 1.0,
+                qd_order: Some(2),
+                anti_windup,
+                ..Preset::Recommended.spec()
+            })
+            .unwrap();
+            simulate(&d, &sc).unwrap().1
+        };
+        let (model, cond) = (run(AntiWindup::Model), run(AntiWindup::Conditioned));
+        assert!(
+            model.u_peak >= 1.5 && cond.u_peak >= 1.5,
+            "the clamp is active"
+        );
+        assert_eq!(model.recovery_time_s, None, "{model:?}");
+        let rec = cond.recovery_time_s.expect("conditioned recovers");
+        assert!(rec < 15.0, "{rec}");
+        assert!(cond.iae_after_disturbance < 0.5 * model.iae_after_disturbance);
     }
 
     #[test]

@@ -22,4 +22,4 @@ pub mod validate;
 pub use controller::Controller;
 pub use design::Design;
 pub use error::DesignError;
-pub use spec::{Cancel, DesignSpec, ModelChoice, Preset, QdRule, Structure};
+pub use spec::{AntiWindup, Cancel, DesignSpec, ModelChoice, Preset, QdRule, Structure};

@@ -35,6 +35,8 @@ pub struct Scenario {
     pub disturbance_time_s: f64,
     /// Disturbance step size (plant units at the input, m/s at the output).
     pub disturbance_size: f64,
+    /// When the disturbance ends, s (None: it stays): a pulse from `disturbance_time_s`.
+    pub disturbance_end_s: Option<f64>,
     /// Lower clamp on the applied command, plant units.
     pub u_min: Option<f64>,
     /// Upper clamp on the applied command, plant units.
@@ -52,6 +54,7 @@ impl Default for Scenario {
             disturbance: DisturbanceKind::Input,
             disturbance_time_s: 45.0,
             disturbance_size: 1.0,
+            disturbance_end_s: None,
             u_min: None,
             u_max: None,
             delay_samples: 0,
@@ -220,7 +223,9 @@ pub fn simulate_each<E: From<DesignError>>(
     let mut diverged = false;
     for k in 0..n {
         let t = k as f64 * ts;
-        let d = if scenario.disturbance != DisturbanceKind::None && t >= scenario.disturbance_time_s
+        let d = if scenario.disturbance != DisturbanceKind::None
+            && t >= scenario.disturbance_time_s
+            && scenario.disturbance_end_s.is_none_or(|end| t < end)
         {
             scenario.disturbance_size
         } else {

@@ -56,6 +56,20 @@ pub enum Cancel {
     Slowest,
 }
 
+/// What the controller does when the applied command differs from the one it computed (the
+/// envelope clamped or rate-limited it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AntiWindup {
+    /// The internal model is fed the applied command (the plain IMC anti-windup); Q and Q_D
+    /// run on as if their command had been applied.
+    Model,
+    /// As `model`, and Q's state is conditioned on the applied command (Hanus): Q is advanced
+    /// with the input that would have produced the applied command, so its state describes
+    /// what the plant was actually given.
+    Conditioned,
+}
+
 /// A complete controller design request.
 /// Missing fields take the recommended preset's values (see [`Preset::Recommended`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -89,6 +103,8 @@ pub struct DesignSpec {
     pub qd_order: Option<usize>,
     /// Controller sample rate, Hz.
     pub rate_hz: f64,
+    /// What the controller does under saturation.
+    pub anti_windup: AntiWindup,
 }
 
 /// A named set of choices.
@@ -128,6 +144,7 @@ impl Preset {
             cancel: Cancel::All,
             qd_order: None,
             rate_hz: 100.0,
+            anti_windup: AntiWindup::Model,
         };
         match self {
             Preset::Thesis1dof => base,
@@ -204,6 +221,7 @@ words!(ModelChoice, "model", "full" => ModelChoice::Full, "listing" => ModelChoi
 words!(Structure, "structure", "1dof" => Structure::OneDof, "2dof" => Structure::TwoDof);
 words!(QdRule, "Q_D rule", "eq3.2" => QdRule::Eq32, "listing" => QdRule::Listing);
 words!(Cancel, "cancel choice", "all" => Cancel::All, "slowest" => Cancel::Slowest);
+words!(AntiWindup, "anti-windup", "model" => AntiWindup::Model, "conditioned" => AntiWindup::Conditioned);
 words!(Preset, "preset", "thesis-1dof" => Preset::Thesis1dof, "thesis-2dof" => Preset::Thesis2dof,
     "recommended" => Preset::Recommended);
 

@@ -47,6 +47,7 @@ pub fn compare(
         disturbance: kind,
         disturbance_time_s: d_t - marks.step_s,
         disturbance_size: d_size,
+        disturbance_end_s: None,
         u_min: None,
         u_max: None,
         delay_samples,

@@ -118,6 +118,7 @@ pub fn summarise(
         disturbance: kind,
         disturbance_time_s: d_t - marks.step_s,
         disturbance_size: d_size,
+        disturbance_end_s: None,
         u_min: None,
         u_max: None,
         delay_samples: 0,

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use imcd::imc::{Cancel, DesignSpec, ModelChoice, Preset, QdRule, Structure};
+use imcd::imc::{AntiWindup, Cancel, DesignSpec, ModelChoice, Preset, QdRule, Structure};
 
 /// Design choices; each flag overrides the preset or config file it starts from.
 #[derive(clap::Args, Debug)]
@@ -51,6 +51,10 @@ pub struct DesignArgs {
     /// Controller rate, Hz.
     #[arg(long)]
     pub rate: Option<f64>,
+    /// Under saturation: model (the internal model is fed the applied command) or
+    /// conditioned (and Q's state is conditioned on it, Hanus).
+    #[arg(long = "anti-windup")]
+    pub anti_windup: Option<AntiWindup>,
 }
 
 impl DesignArgs {
@@ -110,6 +114,9 @@ impl DesignArgs {
         }
         if let Some(v) = self.rate {
             s.rate_hz = v;
+        }
+        if let Some(v) = self.anti_windup {
+            s.anti_windup = v;
         }
         if s.plant_num.is_some() || s.plant_den.is_some() {
             // Named here, not in the design: a bad plant is the user's input (exit 2).

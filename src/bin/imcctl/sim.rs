@@ -30,8 +30,15 @@ pub struct Args {
     #[arg(long = "disturbance-time", default_value_t = 45.0)]
     disturbance_time: f64,
     /// Disturbance step size.
-    #[arg(long = "disturbance-size", default_value_t = 1.0)]
+    #[arg(
+        long = "disturbance-size",
+        default_value_t = 1.0,
+        allow_hyphen_values = true
+    )]
     disturbance_size: f64,
+    /// When the disturbance ends, s (a pulse from --disturbance-time); default: it stays.
+    #[arg(long = "disturbance-end")]
+    disturbance_end: Option<f64>,
     /// Lower clamp on the command, plant units.
     #[arg(long = "u-min", allow_hyphen_values = true)]
     u_min: Option<f64>,
@@ -80,6 +87,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         disturbance: args.disturbance,
         disturbance_time_s: args.disturbance_time,
         disturbance_size: args.disturbance_size,
+        disturbance_end_s: args.disturbance_end,
         u_min: args.u_min,
         u_max: args.u_max,
         delay_samples: args.delay_samples,
@@ -103,14 +111,15 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         let opt =
             |v: Option<f64>| v.map_or("not within the run".to_string(), |v| format!("{v:.2} s"));
         println!(
-            "{} {} lambda={} lambda_d={} plant={} model={} rate={} Hz",
+            "{} {} lambda={} lambda_d={} plant={} model={} rate={} Hz anti-windup={}",
             spec.structure,
             spec.qd_rule,
             spec.lambda,
             spec.lambda_d,
             spec.plant_label(),
             spec.model,
-            spec.rate_hz
+            spec.rate_hz,
+            spec.anti_windup
         );
         println!("IAE {:.4} m, ISE {:.4} m^2/s", figs.iae, figs.ise);
         println!(

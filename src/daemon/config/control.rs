@@ -11,7 +11,7 @@
 //! controller silently designed for the wrong sample time.
 
 use super::ConfigError;
-use crate::imc::{Cancel, DesignSpec, ModelChoice, Preset, QdRule, Structure};
+use crate::imc::{AntiWindup, Cancel, DesignSpec, ModelChoice, Preset, QdRule, Structure};
 use serde::{Deserialize, Serialize};
 
 /// The resolved `[control]` section.
@@ -51,6 +51,7 @@ pub(super) struct ControlFile {
     cancel: Option<Cancel>,
     qd_order: Option<usize>,
     rate_hz: Option<f64>,
+    anti_windup: Option<AntiWindup>,
 }
 
 /// The preset in `imcctl --preset`'s words (`thesis-2dof`), which `Preset`'s own serde
@@ -90,6 +91,7 @@ impl ControlFile {
             cancel: self.cancel.unwrap_or(base.cancel),
             qd_order: self.qd_order.or(base.qd_order),
             rate_hz: loop_rate_hz,
+            anti_windup: self.anti_windup.unwrap_or(base.anti_windup),
         };
         if design.plant_num.is_some() || design.plant_den.is_some() {
             crate::imc::models::plant(&design)
