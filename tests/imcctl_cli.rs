@@ -310,6 +310,10 @@ fn streamed_sim_figures_are_the_stored_ones_to_the_bit() {
                 "0.5",
                 "--delay-samples",
                 "2",
+                // The figures below were recorded with the model anti-windup, the default
+                // until the conditioned one replaced it (which gives IAE 19.38 m here).
+                "--anti-windup",
+                "model",
             ],
             r#"{
   "iae": 20.514683772650596,

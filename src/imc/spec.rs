@@ -144,7 +144,9 @@ impl Preset {
             cancel: Cancel::All,
             qd_order: None,
             rate_hz: 100.0,
-            anti_windup: AntiWindup::Model,
+            // The evidence is in README "Anti-windup": it recovers after saturation where the
+            // model anti-windup does not, and is the same to the bit when nothing saturates.
+            anti_windup: AntiWindup::Conditioned,
         };
         match self {
             Preset::Thesis1dof => base,

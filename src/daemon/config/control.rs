@@ -2,6 +2,8 @@
 //! `allow_high_noise`, the two explicit acceptances of a design validation refuses, and
 //! `require_robust`, which turns the robustness sweep's warning into a refusal.
 //!
+//! `anti_windup` is `conditioned` (default) or `model` ([`crate::imc::AntiWindup`]).
+//!
 //! The plant in the loop is `plant` (a named model) or, when both are given, `plant_num` and
 //! `plant_den` (coefficients, highest power of s first), which take its place.
 //!
