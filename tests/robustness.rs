@@ -1,5 +1,6 @@
-//! `imcctl robust`, `--plant-num/--plant-den` and the robustness check of `imcd --check-config`
-//! as a user runs them, against results decided by hand or by a closed form.
+//! `imcctl robust`, `--plant-num/--plant-den`, the robustness check of `imcd --check-config` and
+//! `control.anti_windup` as a user runs them, against results decided by hand or by a closed
+//! form.
 //!
 //! The closed form used throughout: 1-DOF IMC on the listing model with the plant equal to it
 //! has a first-order filter (relative degree 1), so the loop is L = 1/(lambda s); with a
@@ -302,4 +303,29 @@ fn bad_coefficients_in_the_config_are_refused_with_the_key_named() {
             "{name}: {line}"
         );
     }
+}
+
+#[test]
+fn control_anti_windup_is_read_printed_and_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = imcd(
+        &config(dir.path(), "model.toml", "anti_windup = \"model\""),
+        &["--check-config"],
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    assert!(text(&out.stdout).contains("anti_windup = \"model\""));
+    let out = imcd(&config(dir.path(), "default.toml", ""), &["--check-config"]);
+    assert!(text(&out.stdout).contains("anti_windup = \"conditioned\""));
+    let out = imcd(
+        &config(dir.path(), "bogus.toml", "anti_windup = \"hanus\""),
+        &["--check-config"],
+    );
+    assert_eq!(out.status.code(), Some(78));
+    let line = one_line(&out.stderr);
+    assert!(
+        line.contains("anti_windup") && line.contains("conditioned"),
+        "{line}"
+    );
+    let out = imcctl(&["sim", "--anti-windup", "hanus"]);
+    assert_eq!(out.status.code(), Some(2));
 }
