@@ -18,6 +18,14 @@
 //! therefore always sees the real actuator input, its disturbance estimate y - y_m stays the
 //! true one under saturation, and nothing winds up.
 //!
+//! That alone ([`AntiWindup::Model`]) leaves Q and Q_D running as if their command had gone
+//! out: with a perfect model the loop never sees what the saturation took away, and that
+//! deficit decays at the plant's own pace. [`AntiWindup::Conditioned`] (Hanus) also advances
+//! Q with the input e_r that would have produced the applied command, q_free + q0 e_r =
+//! u_applied, so Q's state describes what the plant was given and the loop resumes from there
+//! with the designed dynamics. Q_D needs no conditioning: its input is the disturbance
+//! estimate, already formed with the applied command.
+//!
 //! All signals are deviations from the engagement point (speed in m/s, effort in plant
 //! units); [`Controller::reset`] zeroes every state, so engaging is bumpless.
 
