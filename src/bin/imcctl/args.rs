@@ -1,4 +1,4 @@
-//! The design flags shared by `imcctl design` and `imcctl sim`.
+//! The design flags shared by `imcctl design`, `imcctl sim` and `imcctl robust`.
 
 use std::path::PathBuf;
 
