@@ -130,7 +130,7 @@ fn prepare_structure(cfg: &Config, structure: Structure) -> Result<Designed, Pre
             PrepareError::HighNoise { reason }
         } else {
             PrepareError::Unstable {
-                plant: spec.plant.to_string(),
+                plant: spec.plant_label(),
                 verdict: reason,
             }
         });

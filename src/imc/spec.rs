@@ -56,13 +56,35 @@ pub enum Cancel {
     Slowest,
 }
 
+/// What the controller does when the applied command differs from the one it computed (the
+/// envelope clamped or rate-limited it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AntiWindup {
+    /// The internal model is fed the applied command (the plain IMC anti-windup); Q and Q_D
+    /// run on as if their command had been applied.
+    Model,
+    /// As `model`, and Q's state is conditioned on the applied command (Hanus): Q is advanced
+    /// with the input that would have produced the applied command, so its state describes
+    /// what the plant was actually given.
+    Conditioned,
+}
+
 /// A complete controller design request.
 /// Missing fields take the recommended preset's values (see [`Preset::Recommended`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DesignSpec {
-    /// The model of the vehicle in the loop (the "true" plant for validation and simulation).
+    /// The model of the vehicle in the loop (the "true" plant for validation and simulation);
+    /// not used when [`DesignSpec::plant_num`] and [`DesignSpec::plant_den`] are given.
     pub plant: ModelChoice,
+    /// The plant in the loop given by its numerator coefficients, highest power of s first
+    /// (continuous time); with `plant_den`, it takes the place of `plant`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant_num: Option<Vec<f64>>,
+    /// The plant's denominator coefficients, highest power of s first.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant_den: Option<Vec<f64>>,
     /// The controller's internal model G_m.
     pub model: ModelChoice,
     /// Order of the reduced model when `model` is `routh` or `pade`.
@@ -81,6 +103,8 @@ pub struct DesignSpec {
     pub qd_order: Option<usize>,
     /// Controller sample rate, Hz.
     pub rate_hz: f64,
+    /// What the controller does under saturation.
+    pub anti_windup: AntiWindup,
 }
 
 /// A named set of choices.
@@ -109,6 +133,8 @@ impl Preset {
     pub fn spec(self) -> DesignSpec {
         let base = DesignSpec {
             plant: ModelChoice::Full,
+            plant_num: None,
+            plant_den: None,
             model: ModelChoice::Listing,
             order: 2,
             structure: Structure::OneDof,
@@ -118,6 +144,9 @@ impl Preset {
             cancel: Cancel::All,
             qd_order: None,
             rate_hz: 100.0,
+            // The evidence is in README "Anti-windup": it recovers after saturation where the
+            // model anti-windup does not, and is the same to the bit when nothing saturates.
+            anti_windup: AntiWindup::Conditioned,
         };
         match self {
             Preset::Thesis1dof => base,
@@ -137,6 +166,16 @@ impl Preset {
                 cancel: Cancel::Slowest,
                 ..base
             },
+        }
+    }
+}
+
+impl DesignSpec {
+    /// The plant in the loop, in words: the named model, or the coefficients.
+    pub fn plant_label(&self) -> String {
+        match (&self.plant_num, &self.plant_den) {
+            (Some(n), Some(d)) => format!("{n:?}/{d:?}"),
+            _ => self.plant.to_string(),
         }
     }
 }
@@ -184,6 +223,7 @@ words!(ModelChoice, "model", "full" => ModelChoice::Full, "listing" => ModelChoi
 words!(Structure, "structure", "1dof" => Structure::OneDof, "2dof" => Structure::TwoDof);
 words!(QdRule, "Q_D rule", "eq3.2" => QdRule::Eq32, "listing" => QdRule::Listing);
 words!(Cancel, "cancel choice", "all" => Cancel::All, "slowest" => Cancel::Slowest);
+words!(AntiWindup, "anti-windup", "model" => AntiWindup::Model, "conditioned" => AntiWindup::Conditioned);
 words!(Preset, "preset", "thesis-1dof" => Preset::Thesis1dof, "thesis-2dof" => Preset::Thesis2dof,
     "recommended" => Preset::Recommended);
 

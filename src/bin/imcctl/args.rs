@@ -1,9 +1,9 @@
-//! The design flags shared by `imcctl design` and `imcctl sim`.
+//! The design flags shared by `imcctl design`, `imcctl sim` and `imcctl robust`.
 
 use std::path::PathBuf;
 
 use anyhow::Context;
-use imcd::imc::{Cancel, DesignSpec, ModelChoice, Preset, QdRule, Structure};
+use imcd::imc::{AntiWindup, Cancel, DesignSpec, ModelChoice, Preset, QdRule, Structure};
 
 /// Design choices; each flag overrides the preset or config file it starts from.
 #[derive(clap::Args, Debug)]
@@ -15,8 +15,15 @@ pub struct DesignArgs {
     #[arg(long, conflicts_with = "preset")]
     pub config: Option<PathBuf>,
     /// The model in the loop: full (eq 4.9), listing or eq4.10.
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["plant_num", "plant_den"])]
     pub plant: Option<ModelChoice>,
+    /// The plant in the loop by its numerator coefficients "b_m ... b_0", highest power of s
+    /// first (continuous time; with --plant-den, in place of --plant).
+    #[arg(long = "plant-num", value_name = "COEFFS", allow_hyphen_values = true)]
+    pub plant_num: Option<String>,
+    /// The plant's denominator coefficients "a_n ... a_0", highest power of s first.
+    #[arg(long = "plant-den", value_name = "COEFFS", allow_hyphen_values = true)]
+    pub plant_den: Option<String>,
     /// The internal model: full, listing, eq4.10, routh or pade (reductions of full to --order).
     #[arg(long)]
     pub model: Option<ModelChoice>,
@@ -44,6 +51,10 @@ pub struct DesignArgs {
     /// Controller rate, Hz.
     #[arg(long)]
     pub rate: Option<f64>,
+    /// Under saturation: model (the internal model is fed the applied command) or
+    /// conditioned (and Q's state is conditioned on it, Hanus).
+    #[arg(long = "anti-windup")]
+    pub anti_windup: Option<AntiWindup>,
 }
 
 impl DesignArgs {
@@ -62,6 +73,20 @@ impl DesignArgs {
         };
         if let Some(v) = self.plant {
             s.plant = v;
+            s.plant_num = None;
+            s.plant_den = None;
+        }
+        match (&self.plant_num, &self.plant_den) {
+            (Some(n), Some(d)) => {
+                s.plant_num = Some(coefficients("--plant-num", n)?);
+                s.plant_den = Some(coefficients("--plant-den", d)?);
+            }
+            (None, None) => {}
+            _ => {
+                return Err(
+                    BadInput("--plant-num and --plant-den go together: give both".into()).into(),
+                )
+            }
         }
         if let Some(v) = self.model {
             s.model = v;
@@ -90,8 +115,31 @@ impl DesignArgs {
         if let Some(v) = self.rate {
             s.rate_hz = v;
         }
+        if let Some(v) = self.anti_windup {
+            s.anti_windup = v;
+        }
+        if s.plant_num.is_some() || s.plant_den.is_some() {
+            // Named here, not in the design: a bad plant is the user's input (exit 2).
+            imcd::imc::models::plant(&s).map_err(|e| BadInput(e.to_string()))?;
+        }
         Ok((s, allow_high_noise))
     }
+}
+
+/// Input the user must fix (bad coefficients): `imcctl` exits 2 for it, as for a bad flag.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+/// "b_m ... b_0": numbers separated by spaces or commas.
+fn coefficients(flag: &str, text: &str) -> Result<Vec<f64>, BadInput> {
+    text.split(|c: char| c.is_whitespace() || c == ',')
+        .filter(|t| !t.is_empty())
+        .map(|t| {
+            t.parse::<f64>()
+                .map_err(|_| BadInput(format!("{flag}: '{t}' is not a number")))
+        })
+        .collect()
 }
 
 /// The `[control]` table of a daemon config file, as a design request, with its
@@ -108,6 +156,7 @@ fn control_section(path: &std::path::Path) -> anyhow::Result<(DesignSpec, bool)>
         None => toml::Table::new(),
     };
     control.remove("allow_unstable");
+    control.remove("require_robust");
     let allow_high_noise = match control.remove("allow_high_noise") {
         None => false,
         Some(toml::Value::Boolean(b)) => b,
