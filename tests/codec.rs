@@ -22,7 +22,16 @@ fn range(m: &MessageCodec, i: usize) -> (f64, f64) {
         .expect("imcd.dbc gives every signal a range")
 }
 
+/// More than any message of the contract has signals (a fraction per signal).
+const MAX_SIGNALS: usize = 16;
+
 fn values_from_fractions(m: &MessageCodec, fr: &[f64]) -> Vec<f64> {
+    assert!(
+        m.signals().len() <= fr.len(),
+        "{} has more than {} signals",
+        m.name(),
+        fr.len()
+    );
     (0..m.signals().len())
         .map(|i| {
             let (lo, hi) = range(m, i);
@@ -37,7 +46,7 @@ proptest! {
     #[test]
     fn every_signal_round_trips_within_its_resolution(
         msg in 0usize..5,
-        fr in prop::collection::vec(0.0f64..=1.0, 8),
+        fr in prop::collection::vec(0.0f64..=1.0, MAX_SIGNALS),
         counter in 0u8..16,
     ) {
         let dbc = dbc();
@@ -77,7 +86,7 @@ proptest! {
             .collect();
         let sig = data[sig % data.len()];
         let s = &m.signals()[sig];
-        let mut v = values_from_fractions(m, &[0.5; 8]);
+        let mut v = values_from_fractions(m, &[0.5; MAX_SIGNALS]);
         let (lo, hi) = range(m, sig);
         v[sig] = if above { hi + f64::from(beyond) * s.factor() } else { lo - f64::from(beyond) * s.factor() };
         match m.encode(&v, 0) {
@@ -96,7 +105,7 @@ fn edges_encode_and_one_step_beyond_does_not() {
                 continue;
             }
             let (lo, hi) = range(m, i);
-            let mut v = values_from_fractions(m, &[0.5; 8]);
+            let mut v = values_from_fractions(m, &[0.5; MAX_SIGNALS]);
             for edge in [lo, hi] {
                 v[i] = edge;
                 let f = m
@@ -131,7 +140,7 @@ fn counter_wraps_and_is_range_checked() {
     let m = dbc.message("ACTUATOR_CMD").expect("message");
     assert_eq!(m.next_counter(14), 15);
     assert_eq!(m.next_counter(15), 0);
-    let v = values_from_fractions(m, &[0.0; 8]);
+    let v = values_from_fractions(m, &[0.0; MAX_SIGNALS]);
     assert!(matches!(
         m.encode(&v, 16),
         Err(EncodeError::CounterRange {

@@ -36,7 +36,7 @@ fn decodes_the_sample_log_with_the_default_dbc() {
     let cols: Vec<&str> = header.split(',').collect();
     assert_eq!(cols[..3], ["t", "message", "ACTUATOR_CMD.CRC"]);
     assert_eq!(cols.last(), Some(&"check"));
-    assert_eq!(cols.len(), 2 + 30 + 1, "one column per signal of the DBC");
+    assert_eq!(cols.len(), 2 + 31 + 1, "one column per signal of the DBC");
     assert_eq!(lines.len(), 1 + 12, "12 frames of known ids");
     for row in &lines[1..] {
         assert_eq!(row.split(',').count(), cols.len(), "{row}");
