@@ -60,6 +60,9 @@ if [[ ${1:-} == --in-vm ]]; then
 
     # ---------------------------------------------------------------- install the package
     DEB=$(ls "$T"/pkg/imcd_*.deb)
+    # man-db's trigger re-indexes every man page of the host: 2-3 minutes under TCG, and not
+    # what is tested here. Its own switch turns it off.
+    rm -f /var/lib/man-db/auto-update
     dpkg -i "$DEB" >"$T/dpkg.txt" 2>&1 || { cat "$T/dpkg.txt"; fail "dpkg -i $(basename "$DEB")"; }
     say "installed $(basename "$DEB")"
     [[ $(systemctl is-enabled imcd.service || true) == disabled ]] ||
@@ -74,8 +77,23 @@ if [[ ${1:-} == --in-vm ]]; then
     mkdir -p /etc/systemd/network
     printf '[NetDev]\nName=can0\nKind=vcan\n' >/etc/systemd/network/70-can0-vcan.netdev
     cp /usr/share/doc/imcd/examples/80-can0.network /etc/systemd/network/
-    systemctl mask imcd-can0.service >/dev/null
-    systemctl enable --now systemd-networkd.service >/dev/null 2>&1 ||
+    # (--no-reload and one daemon-reload below: each reload costs 5-7 s under TCG.)
+    systemctl mask --no-reload imcd-can0.service >/dev/null
+    systemctl enable --no-reload systemd-networkd.service >/dev/null 2>&1 ||
+        fail "systemctl enable systemd-networkd.service"
+
+    # The emulated CPU of a shared host wakes processes 100-160 ms late at times
+    # (docs/vcan-vm.md): as in the demo, the loop-health and staleness limits are raised for
+    # the VM, through the environment overrides imcd.toml documents, so that only a real stall
+    # (SIGSTOP) stops the watchdog pings. On a gateway the shipped values apply.
+    mkdir -p /etc/systemd/system/imcd.service.d
+    cat >/etc/systemd/system/imcd.service.d/vm-timing.conf <<'EOF'
+[Service]
+Environment=IMCD_LOOP__OVERRUN_LIMIT=50 IMCD_BUS__STALE_PERIODS=30
+EOF
+    systemctl daemon-reload
+
+    systemctl start systemd-networkd.service ||
         fail "systemd-networkd did not start: $(systemctl status --no-pager systemd-networkd 2>&1 | tail -n 5)"
     can0_up() { ip link show can0 2>/dev/null | grep -q '[<,]UP[,>]'; }
     wait_for 30 "networkd bringing can0 up" can0_up
@@ -86,15 +104,16 @@ if [[ ${1:-} == --in-vm ]]; then
     # ---------------------------------------------------------------- start, as a user would
     imcd --check-config --config /etc/imcd/imcd.toml >/dev/null ||
         fail "imcd --check-config on the installed configuration"
+    systemctl enable imcd.service 2>&1 | sed 's/^/  /'
+    [[ ${PIPESTATUS[0]} == 0 ]] || fail "systemctl enable imcd.service"
     t0=$(date +%s%N)
-    timeout 60 systemctl enable --now imcd.service >/dev/null 2>&1 ||
-        fail "systemctl enable --now imcd.service failed"
+    timeout 60 systemctl start imcd.service || fail "systemctl start imcd.service failed"
     t1=$(date +%s%N)
-    is_state active || fail "imcd.service is $(prop ActiveState) after enable --now"
+    is_state active || fail "imcd.service is $(prop ActiveState) after systemctl start"
     start_us=$(($(prop ActiveEnterTimestampMonotonic) - $(prop ExecMainStartTimestampMonotonic)))
     echo "startup_systemctl_ms $(((t1 - t0) / 1000000))" >>"$FIG"
     echo "startup_exec_to_active_ms $((start_us / 1000))" >>"$FIG"
-    say "active: systemctl enable --now took $(((t1 - t0) / 1000000)) ms; ExecMainStart to active $((start_us / 1000)) ms"
+    say "active: systemctl start took $(((t1 - t0) / 1000000)) ms; ExecMainStart to active $((start_us / 1000)) ms"
     status=$(prop StatusText)
     [[ $status == "controlling on can0 at 100 Hz" ]] || fail "StatusText: '$status'"
     # READY=1 only after the bus is open: imcd's "bus open" line precedes systemd's "Started".
@@ -171,12 +190,18 @@ EOF
 
     # ---------------------------------------------------------------- can0 goes away and comes back
     pid=$(prop MainPID)
+    r0=$(prop NRestarts)
     ip link del can0 || fail "ip link del can0"
-    wait_for 20 "imcd.service stopping after can0 was deleted (BindsTo)" is_state inactive
+    # Stopped by BindsTo=. The safe command cannot reach a vanished interface: imcd says so and
+    # exits 1 (systemd/README.md, exit statuses), so the unit ends "failed", truthfully.
+    stopped() { is_state inactive || is_state failed; }
+    wait_for 20 "imcd.service stopping after can0 was deleted (BindsTo)" stopped
     say "can0 deleted: imcd.service $(prop ActiveState) (Result $(prop Result), ExecMainStatus $(prop ExecMainStatus))"
-    [[ $(prop Result) == success ]] || fail "stopped by BindsTo with Result $(prop Result), ExecMainStatus $(prop ExecMainStatus)"
-    sleep 2
-    is_state inactive || fail "imcd.service is $(prop ActiveState) 2 s after can0 went away (want inactive)"
+    journalctl -b -u imcd.service -o cat --no-pager | grep -q 'Stopping imcd.service' ||
+        fail "imcd.service ended after can0 went away, but not by a stop job (BindsTo)"
+    sleep 3
+    stopped || fail "imcd.service is $(prop ActiveState) 3 s after can0 went away (want stopped)"
+    [[ $(prop NRestarts) == "$r0" ]] || fail "NRestarts $r0 -> $(prop NRestarts) while can0 is gone"
     ip link add dev can0 type vcan || fail "ip link add can0 type vcan"
     wait_for 30 "networkd bringing the new can0 up" can0_up
     wait_for 30 "imcd.service starting again once can0 is back" is_state active
