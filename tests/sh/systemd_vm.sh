@@ -209,7 +209,7 @@ EOF
     sleep 2
     is_state active || fail "imcd.service is $(prop ActiveState) 2 s after can0 came back"
     [[ $(prop StatusText) == "controlling on can0 at 100 Hz" ]] || fail "StatusText after can0 came back: '$(prop StatusText)'"
-    candump -L -T 1500 can0 >/run/bus2.log 2>/dev/null || true
+    timeout 1.5 candump -L can0 >/run/bus2.log 2>/dev/null || true
     n=$(actuator_rows /run/bus2.log | wc -l)
     ((n >= 50)) || fail "only $n ACTUATOR_CMD frames in 1.5 s after can0 came back"
     say "can0 back: imcd.service active again, $n ACTUATOR_CMD frames in 1.5 s"
@@ -270,6 +270,7 @@ mkdir "$T/pkg"
 # lintian is package.sh's job; here only the installed result matters.
 scripts/package --out "$T/pkg" --no-lintian >"$T/package.txt" 2>&1 ||
     { cat "$T/package.txt" >&2; fail "scripts/package"; }
+echo "systemd_vm: package built ($(($(date +%s) - t_begin)) s); booting the VM"
 
 set +e
 scripts/vcan-vm --systemd -w "$T" -t 420 -- bash "$PWD/tests/sh/systemd_vm.sh" --in-vm "$T"
