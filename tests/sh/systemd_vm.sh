@@ -33,6 +33,8 @@ if [[ ${1:-} == --in-vm ]]; then
         echo "systemd_vm: the guest's journal tail is in the test's log (journal.txt)"
         exit 1
     }
+    # A command that fails outside a check still says where.
+    trap 'fail "line $LINENO: $BASH_COMMAND (exit $?)"' ERR
     prop() { systemctl show -p "$1" --value imcd.service; }
     # wait_for SECS DESCRIPTION CMD...: polls CMD every 0.1 s; fails naming DESCRIPTION.
     wait_for() {
@@ -123,6 +125,18 @@ EOF
     [[ -n ${l_started:-} ]] || fail "journal lacks 'bus open' or 'Started imcd' lines (got line numbers: $order)"
     ((l_open < l_started)) || fail "READY=1 before the bus was open (journal lines $order)"
     say "StatusText '$status'; 'bus open' logged before 'Started'"
+    # The hardening in effect: a dynamic user, no capabilities, no new privileges, seccomp.
+    pid=$(prop MainPID)
+    ps_status=$(cat "/proc/$pid/status")
+    uid=$(awk '/^Uid:/ { print $2 }' <<<"$ps_status")
+    ((uid != 0)) || fail "imcd runs as root"
+    for want in 'CapEff:[[:space:]]+0+$' 'CapPrm:[[:space:]]+0+$' 'NoNewPrivs:[[:space:]]+1$' 'Seccomp:[[:space:]]+2$'; do
+        grep -Eq "^$want" <<<"$ps_status" || fail "/proc/$pid/status has no line matching '$want'"
+    done
+    # Logged for journald: plain lines, no colour escapes.
+    ! journalctl -b -u imcd.service -o cat --no-pager | grep -q $'\e\[' ||
+        fail "imcd's journal lines carry terminal colour escapes"
+    say "main process $pid: uid $uid (DynamicUser), no capabilities, NoNewPrivs, seccomp filter; plain journal lines"
 
     # ---------------------------------------------------------------- frames with imcd-plant
     cat >/run/scenario.toml <<'EOF'
