@@ -13,7 +13,15 @@ fail() {
     exit 1
 }
 
+# scripts/test builds the release binaries before this suite (build-release): packaging must
+# use them as they are, not rebuild them (a SOURCE_DATE_EPOCH in cargo's environment made the
+# cc-using build script of psm, and all that depends on it, dirty on every new commit).
+cargo build --release --bins --quiet
+REL=$(cargo metadata --no-deps --format-version 1 | sed -n 's/.*"target_directory":"\([^"]*\)".*/\1/p')/release
+built=$(stat -c %y "$REL/imcd")
 scripts/package --out "$T/out"
+[[ $(stat -c %y "$REL/imcd") == "$built" ]] ||
+    fail "scripts/package rebuilt the release binaries that cargo build --release --bins had just built"
 DEB=$(ls "$T"/out/imcd_*.deb)
 [[ -f $DEB ]] || fail "no .deb in $T/out"
 
