@@ -80,8 +80,11 @@ cd "$T"
 IMCD_BUS__DBC_PATH="$R/usr/share/imcd/imcd.dbc" "$R/usr/bin/imcd" --check-config \
     --config "$R/etc/imcd/imcd.toml" >/dev/null || fail "installed imcd --check-config"
 cp "$ROOT_DIR/tests/fixtures/logs/thesis-2dof.toml" "$R/etc/imcd/imcd.toml"
-"$R/usr/bin/imcctl" replay "$ROOT_DIR/tests/fixtures/logs/thesis-2dof.log" --tolerance 0 |
-    grep -q '^match: every command' || fail "installed imcctl replay with /etc/imcd/imcd.toml"
+# Output captured first: `| grep -q` stops reading at the match, and under pipefail the
+# SIGPIPE (141) of the lines imcctl still writes failed this check 4 times in 6.
+replay=$("$R/usr/bin/imcctl" replay "$ROOT_DIR/tests/fixtures/logs/thesis-2dof.log" --tolerance 0) ||
+    fail "installed imcctl replay with /etc/imcd/imcd.toml: exit $?"
+grep -q '^match: every command' <<<"$replay" || fail "installed imcctl replay: no match line:"$'\n'"$replay"
 zcat "$R/usr/share/man/man1/imcctl.1.gz" | grep -q '^\.TH imcctl 1' || fail "imcctl.1 is not a man page"
 bash -c "source '$R/usr/share/bash-completion/completions/imcctl' && complete -p imcctl" >/dev/null ||
     fail "the bash completion does not load"
