@@ -79,7 +79,8 @@ if [[ ${1:-} == --in-vm ]]; then
     mkdir -p /etc/systemd/network
     printf '[NetDev]\nName=can0\nKind=vcan\n' >/etc/systemd/network/70-can0-vcan.netdev
     cp /usr/share/doc/imcd/examples/80-can0.network /etc/systemd/network/
-    # (--no-reload and one daemon-reload below: each reload costs 5-7 s under TCG.)
+    # (--no-reload: the reload of `systemctl enable imcd` below loads these, the mask and the
+    # drop-in at once; each reload costs 5-10 s under TCG.)
     systemctl mask --no-reload imcd-can0.service >/dev/null
     systemctl enable --no-reload systemd-networkd.service >/dev/null 2>&1 ||
         fail "systemctl enable systemd-networkd.service"
@@ -93,7 +94,6 @@ if [[ ${1:-} == --in-vm ]]; then
 [Service]
 Environment=IMCD_LOOP__OVERRUN_LIMIT=50 IMCD_BUS__STALE_PERIODS=30
 EOF
-    systemctl daemon-reload
 
     systemctl start systemd-networkd.service ||
         fail "systemd-networkd did not start: $(systemctl status --no-pager systemd-networkd 2>&1 | tail -n 5)"
@@ -108,6 +108,8 @@ EOF
         fail "imcd --check-config on the installed configuration"
     systemctl enable imcd.service 2>&1 | sed 's/^/  /'
     [[ ${PIPESTATUS[0]} == 0 ]] || fail "systemctl enable imcd.service"
+    [[ $(prop DropInPaths) == */vm-timing.conf && $(systemctl is-enabled imcd-can0.service || true) == masked ]] ||
+        fail "after the reload: drop-ins '$(prop DropInPaths)', imcd-can0.service $(systemctl is-enabled imcd-can0.service)"
     t0=$(date +%s%N)
     timeout 60 systemctl start imcd.service || fail "systemctl start imcd.service failed"
     t1=$(date +%s%N)
