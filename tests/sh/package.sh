@@ -13,7 +13,15 @@ fail() {
     exit 1
 }
 
+# scripts/test builds the release binaries before this suite (build-release): packaging must
+# use them as they are, not rebuild them (a SOURCE_DATE_EPOCH in cargo's environment made the
+# cc-using build script of psm, and all that depends on it, dirty on every new commit).
+cargo build --release --bins --quiet
+REL=$(cargo metadata --no-deps --format-version 1 | sed -n 's/.*"target_directory":"\([^"]*\)".*/\1/p')/release
+built=$(stat -c %y "$REL/imcd")
 scripts/package --out "$T/out"
+[[ $(stat -c %y "$REL/imcd") == "$built" ]] ||
+    fail "scripts/package rebuilt the release binaries that cargo build --release --bins had just built"
 DEB=$(ls "$T"/out/imcd_*.deb)
 [[ -f $DEB ]] || fail "no .deb in $T/out"
 
@@ -72,8 +80,11 @@ cd "$T"
 IMCD_BUS__DBC_PATH="$R/usr/share/imcd/imcd.dbc" "$R/usr/bin/imcd" --check-config \
     --config "$R/etc/imcd/imcd.toml" >/dev/null || fail "installed imcd --check-config"
 cp "$ROOT_DIR/tests/fixtures/logs/thesis-2dof.toml" "$R/etc/imcd/imcd.toml"
-"$R/usr/bin/imcctl" replay "$ROOT_DIR/tests/fixtures/logs/thesis-2dof.log" --tolerance 0 |
-    grep -q '^match: every command' || fail "installed imcctl replay with /etc/imcd/imcd.toml"
+# Output captured first: `| grep -q` stops reading at the match, and under pipefail the
+# SIGPIPE (141) of the lines imcctl still writes failed this check 4 times in 6.
+replay=$("$R/usr/bin/imcctl" replay "$ROOT_DIR/tests/fixtures/logs/thesis-2dof.log" --tolerance 0) ||
+    fail "installed imcctl replay with /etc/imcd/imcd.toml: exit $?"
+grep -q '^match: every command' <<<"$replay" || fail "installed imcctl replay: no match line:"$'\n'"$replay"
 zcat "$R/usr/share/man/man1/imcctl.1.gz" | grep -q '^\.TH imcctl 1' || fail "imcctl.1 is not a man page"
 bash -c "source '$R/usr/share/bash-completion/completions/imcctl' && complete -p imcctl" >/dev/null ||
     fail "the bash completion does not load"
