@@ -319,7 +319,7 @@ impl Engaged {
         let d = self.s.dynamics(V_MPS, false);
         self.lp.on_frame(&rx(w, t(k) - MS));
         self.lp.on_frame(&rx(d, t(k) - MS));
-        if cruise.is_empty() && k % 10 == 0 {
+        if cruise.is_empty() && k.is_multiple_of(10) {
             let f = self.s.cruise(NONE, 21.0);
             self.lp.on_frame(&rx(f, t(k) - 5 * MS));
         }

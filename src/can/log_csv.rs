@@ -176,7 +176,7 @@ fn commas<W: Write>(out: &mut W, n: usize) -> io::Result<()> {
 fn write_time<W: Write>(out: &mut W, t_ns: u64) -> io::Result<()> {
     let secs = t_ns / 1_000_000_000;
     let ns = t_ns % 1_000_000_000;
-    if ns % 1_000 == 0 {
+    if ns.is_multiple_of(1_000) {
         write!(out, "{secs}.{:06}", ns / 1_000)
     } else {
         write!(out, "{secs}.{ns:09}")

@@ -87,7 +87,7 @@ impl Rig {
                 ("LONG_ACCEL", 0.0),
             ],
         );
-        if self.k % 10 == 0 {
+        if self.k.is_multiple_of(10) {
             let (request, set) = (self.request, self.set_speed_mps);
             self.send(
                 2,

@@ -82,7 +82,7 @@ mod tests {
     /// Series of 1/((s+1)(s+2)(s+3)) from its partial fractions
     /// 1/2/(s+1) - 1/(s+2) + 1/2/(s+3) and 1/(s+a) = sum (-1)^j s^j / a^(j+1).
     fn triple_series(j: usize) -> f64 {
-        let sign = if j % 2 == 0 { 1.0 } else { -1.0 };
+        let sign = if j.is_multiple_of(2) { 1.0 } else { -1.0 };
         let p = |a: f64| a.powi(-(j as i32 + 1));
         sign * (0.5 * p(1.0) - p(2.0) + 0.5 * p(3.0))
     }

@@ -67,7 +67,7 @@ pub fn routh_tables(g: &Tf) -> Result<RouthTables, LtiError> {
     let parity = |v: &[f64], top: usize| -> Vec<f64> {
         (0..=n)
             .map(|j| {
-                if j <= top && (top - j) % 2 == 0 {
+                if j <= top && (top - j).is_multiple_of(2) {
                     v.get(j).copied().unwrap_or(0.0)
                 } else {
                     0.0

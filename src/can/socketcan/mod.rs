@@ -20,9 +20,12 @@ mod rx;
 mod sys;
 pub mod wire;
 
-use std::os::fd::{AsRawFd, OwnedFd, RawFd};
+use std::os::fd::{AsRawFd, RawFd};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, RwLock, RwLockReadGuard, RwLockWriteGuard};
 use std::time::Duration;
+
+use socketcan::{CanFdSocket, Socket as _};
 
 use crate::can::bus::{err_class, Bus, BusError, BusStats, BusTx, Counters, RxFilter, SendOutcome};
 use crate::can::frame::Frame;
@@ -71,16 +74,18 @@ pub struct SocketCanBus {
 struct Shared {
     cfg: SocketCanConfig,
     /// `None` while the interface is gone.
-    sock: RwLock<Option<Arc<OwnedFd>>>,
+    sock: RwLock<Option<Arc<CanFdSocket>>>,
     counters: Counters,
+    /// Kernel drop counts of sockets closed before the current one.
+    drops_base: AtomicU64,
 }
 
 impl Shared {
-    fn sock(&self) -> RwLockReadGuard<'_, Option<Arc<OwnedFd>>> {
+    fn sock(&self) -> RwLockReadGuard<'_, Option<Arc<CanFdSocket>>> {
         // The guarded value is a plain Option swap: a panic elsewhere cannot leave it torn.
         self.sock.read().unwrap_or_else(|p| p.into_inner())
     }
-    fn sock_mut(&self) -> RwLockWriteGuard<'_, Option<Arc<OwnedFd>>> {
+    fn sock_mut(&self) -> RwLockWriteGuard<'_, Option<Arc<CanFdSocket>>> {
         self.sock.write().unwrap_or_else(|p| p.into_inner())
     }
     fn io(&self, op: &'static str, source: std::io::Error) -> BusError {
@@ -90,11 +95,35 @@ impl Shared {
             source,
         }
     }
+
+    /// Closes the current socket (the interface is gone), keeping its drop count.
+    fn close(&self) {
+        let mut sock = self.sock_mut();
+        if let Some(s) = sock.take() {
+            self.drops_base.fetch_add(drops_of(&s), Ordering::Relaxed);
+        }
+    }
+
+    /// The counters, with the kernel's receive drops read now (`SO_MEMINFO`) rather than
+    /// carried on every frame: see the module doc.
+    fn stats(&self) -> BusStats {
+        let sock = self.sock();
+        let mut s = self.counters.snapshot();
+        s.rx_dropped =
+            self.drops_base.load(Ordering::Relaxed) + sock.as_deref().map_or(0, drops_of);
+        s
+    }
+}
+
+/// A socket's receive drops; 0 if the kernel will not tell (`SO_MEMINFO` is in every kernel
+/// since 4.6, so this is only a closed race with the interface vanishing).
+fn drops_of(sock: &CanFdSocket) -> u64 {
+    sys::rx_drops(sock).ok().flatten().map_or(0, u64::from)
 }
 
 /// Opens the socket as configured, mapping failures to errors that name the interface.
 /// Returns the socket and the interface index it is bound to.
-fn open_socket(cfg: &SocketCanConfig) -> Result<(OwnedFd, libc::c_int), BusError> {
+fn open_socket(cfg: &SocketCanConfig) -> Result<(CanFdSocket, u32), BusError> {
     let filters = wire::kernel_filters(&cfg.filter);
     if let Some(f) = &filters {
         let max = libc::CAN_RAW_FILTER_MAX as usize;
@@ -129,7 +158,7 @@ impl SocketCanBus {
     /// event is then `State(Down)`.
     pub fn open(cfg: SocketCanConfig) -> Result<Self, BusError> {
         let (fd, ifindex) = open_socket(&cfg)?;
-        let up = sys::iface_up(fd.as_raw_fd(), &cfg.iface).map_err(|e| BusError::Io {
+        let up = sys::iface_up(&fd, &cfg.iface).map_err(|e| BusError::Io {
             iface: cfg.iface.clone(),
             op: "ioctl(SIOCGIFFLAGS)",
             source: e,
@@ -139,6 +168,7 @@ impl SocketCanBus {
             cfg,
             sock: RwLock::new(Some(fd.clone())),
             counters: Counters::default(),
+            drops_base: AtomicU64::new(0),
         });
         Ok(SocketCanBus {
             tx: SocketCanTx {
@@ -162,7 +192,7 @@ impl Bus for SocketCanBus {
     }
 }
 
-/// Sending half: a plain non-blocking `send(2)` on the node's socket, from any thread.
+/// Sending half: the crate's non-blocking `write_frame` on the node's socket, from any thread.
 #[derive(Clone)]
 pub struct SocketCanTx {
     shared: Arc<Shared>,
@@ -177,12 +207,16 @@ impl SocketCanTx {
 
 impl BusTx for SocketCanTx {
     fn try_send(&self, frame: &Frame) -> Result<SendOutcome, BusError> {
-        let mut buf = [0u8; wire::CANFD_MTU];
-        let n = wire::encode(frame, &mut buf);
+        let Some(out) = wire::encode(frame) else {
+            return Err(self.shared.io(
+                "send (frame the socketcan crate refuses)",
+                std::io::ErrorKind::InvalidInput.into(),
+            ));
+        };
         let sock = self.shared.sock();
         let outcome = match sock.as_ref() {
             None => SendOutcome::Dropped(crate::can::bus::DropReason::Down),
-            Some(fd) => match sys::send(fd.as_raw_fd(), &buf[..n]) {
+            Some(s) => match s.write_frame(&out) {
                 Ok(()) => SendOutcome::Sent,
                 Err(e) => match e.raw_os_error().and_then(wire::send_errno) {
                     Some(reason) => SendOutcome::Dropped(reason),
@@ -194,12 +228,12 @@ impl BusTx for SocketCanTx {
     }
 
     fn stats(&self) -> BusStats {
-        self.shared.counters.snapshot()
+        self.shared.stats()
     }
 }
 
 /// A shared socket as tokio's `AsyncFd` wants it.
-struct FdRef(Arc<OwnedFd>);
+struct FdRef(Arc<CanFdSocket>);
 
 impl AsRawFd for FdRef {
     fn as_raw_fd(&self) -> RawFd {

@@ -1,28 +1,28 @@
 //! The receiving half of a SocketCAN node: frames, error frames, and interface down/up.
 
 use std::collections::VecDeque;
-use std::os::fd::{AsRawFd, OwnedFd};
-use std::sync::atomic::Ordering;
+use std::io;
 use std::sync::Arc;
+use std::time::SystemTime;
+
+use socketcan::{CanAnyFrame, CanFdSocket, CanTimestamps, Socket as _};
 
 use tokio::io::unix::AsyncFd;
 use tokio::io::Interest;
 
 use super::wire::{self, Decoded, RecvFailure};
 use super::{open_socket, sys, FdRef, Shared};
-use crate::can::bus::{
-    error_events, BusError, BusEvent, BusRx, BusState, BusStats, Counters, ErrorReport,
-};
+use crate::can::bus::{error_events, BusError, BusEvent, BusRx, BusState, BusStats, Counters};
 use crate::can::frame::Received;
 
 /// Receiving half of a [`SocketCanBus`](super::SocketCanBus).
 pub struct SocketCanRx {
     shared: Arc<Shared>,
     /// The socket this receiver reads (`None` while the interface is gone).
-    fd: Option<Arc<OwnedFd>>,
+    fd: Option<Arc<CanFdSocket>>,
     /// Index of the interface `fd` is bound to; a different index for the same name means the
     /// interface was re-created and `fd` is stale.
-    ifindex: libc::c_int,
+    ifindex: u32,
     /// `fd` registered with tokio; created on first use so that opening needs no runtime.
     afd: Option<AsyncFd<FdRef>>,
     /// True from an `ENETDOWN`/`ENODEV` until the interface is seen up again.
@@ -31,24 +31,16 @@ pub struct SocketCanRx {
     state: BusState,
     /// Events decoded but not yet returned (an error frame can mean several).
     pending: VecDeque<BusEvent>,
-    /// Kernel drop counts of sockets closed before the current one.
-    drops_base: u64,
 }
 
-fn now_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
+fn unix_ns(t: SystemTime) -> u64 {
+    t.duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos() as u64)
         .unwrap_or(0)
 }
 
 impl SocketCanRx {
-    pub(super) fn new(
-        shared: Arc<Shared>,
-        fd: Arc<OwnedFd>,
-        ifindex: libc::c_int,
-        up: bool,
-    ) -> Self {
+    pub(super) fn new(shared: Arc<Shared>, fd: Arc<CanFdSocket>, ifindex: u32, up: bool) -> Self {
         let mut pending = VecDeque::new();
         if !up {
             pending.push_back(BusEvent::State(BusState::Down));
@@ -61,7 +53,6 @@ impl SocketCanRx {
             down: !up,
             state: if up { BusState::Active } else { BusState::Down },
             pending,
-            drops_base: 0,
         }
     }
 
@@ -95,13 +86,18 @@ impl SocketCanRx {
                 .ready(Interest::READABLE | Interest::ERROR)
                 .await
                 .map_err(|e| self.shared.io("poll", e))?;
-            match guard.try_io(|inner| sys::recv(inner.as_raw_fd())) {
+            match guard.try_io(|inner| inner.get_ref().0.read_frame_with_timestamps()) {
                 Ok(r) => break r,
                 Err(_would_block) => continue,
             }
         };
         match res {
-            Ok(p) => self.on_packet(p),
+            Ok((frame, ts)) => self.on_frame(frame, ts),
+            // A datagram that is no frame (wrong size) or whose control messages did not fit:
+            // consumed and counted, as the kernel would never send one to a CAN_RAW socket.
+            Err(e) if e.raw_os_error().is_none() && e.kind() == io::ErrorKind::InvalidData => {
+                Counters::bump(&self.shared.counters.rx_malformed)
+            }
             Err(e) => match e.raw_os_error().map(wire::recv_errno) {
                 Some(RecvFailure::Retry) => {}
                 Some(RecvFailure::Down) => {
@@ -118,25 +114,21 @@ impl SocketCanRx {
         Ok(())
     }
 
-    fn on_packet(&mut self, p: sys::Packet) {
+    fn on_frame(&mut self, frame: CanAnyFrame, ts: CanTimestamps) {
         let c = &self.shared.counters;
-        if let Some(d) = p.drops {
-            c.rx_dropped
-                .store(self.drops_base + u64::from(d), Ordering::Relaxed);
-        }
         // The kernel always sends SCM_TIMESTAMPNS once SO_TIMESTAMPNS is on; reading time is
         // only a fallback so that a frame is never lost for want of a stamp.
-        let t_ns = p.t_ns.unwrap_or_else(now_ns);
-        match wire::decode(&p.buf[..p.n]) {
+        let t_ns = unix_ns(ts.socket.unwrap_or_else(SystemTime::now));
+        match wire::decode(frame) {
             Decoded::Frame(frame) => {
                 Counters::bump(&c.received);
                 self.pending
                     .push_back(BusEvent::Frame(Received { frame, t_ns }));
             }
-            Decoded::Error { can_id, data } => {
+            Decoded::Error(frame) => {
                 Counters::bump(&c.error_frames);
-                let report = ErrorReport::decode(can_id, &data, t_ns);
-                tracing::debug!(iface = %self.shared.cfg.iface, %report);
+                let (report, causes) = wire::error_report(frame, t_ns);
+                tracing::debug!(iface = %self.shared.cfg.iface, %report, %causes);
                 self.state = error_events(report, self.state, &mut self.pending);
             }
             Decoded::Malformed => Counters::bump(&c.rx_malformed),
@@ -149,8 +141,7 @@ impl SocketCanRx {
         if gone {
             self.afd = None;
             self.fd = None;
-            *self.shared.sock_mut() = None;
-            self.drops_base = self.shared.counters.rx_dropped.load(Ordering::Relaxed);
+            self.shared.close();
         }
         if !self.down {
             self.down = true;
@@ -183,7 +174,7 @@ impl SocketCanRx {
                 }
             }
             if let Some(fd) = &self.fd {
-                match sys::iface_up(fd.as_raw_fd(), &iface) {
+                match sys::iface_up(fd, &iface) {
                     Ok(true) => {
                         self.down = false;
                         self.state = BusState::Active;
@@ -218,6 +209,6 @@ impl BusRx for SocketCanRx {
     }
 
     fn stats(&self) -> BusStats {
-        self.shared.counters.snapshot()
+        self.shared.stats()
     }
 }

@@ -1,50 +1,42 @@
-//! The kernel's frame layout (`struct can_frame` / `struct canfd_frame`, `linux/can.h`) and
-//! the mapping of socket errors to transport outcomes. Pure: tested without a kernel.
+//! The mapping between this crate's [`Frame`]/[`ErrorReport`] and the `socketcan` crate's
+//! frame and error types, and of socket errors to transport outcomes. Pure: tested without a
+//! kernel.
 
-use crate::can::bus::{DropReason, FrameId, RxFilter};
+use socketcan::errors::ControllerProblems;
+use socketcan::id::FdFlags;
+use socketcan::{
+    CanAnyFrame, CanDataFrame, CanError, CanErrorFrame, CanFdFrame, CanRemoteFrame, EmbeddedFrame,
+    ExtendedId, Frame as _, Id, StandardId,
+};
+
+use crate::can::bus::{DropReason, ErrorReport, FrameId, RxFilter};
 use crate::can::frame::{Frame, FrameKind};
 
-/// `sizeof(struct can_frame)`: a classic frame on the wire.
-pub const CAN_MTU: usize = 16;
-/// `sizeof(struct canfd_frame)`.
-pub const CANFD_MTU: usize = 72;
-
 const EFF_FLAG: u32 = 0x8000_0000;
-const RTR_FLAG: u32 = 0x4000_0000;
-const ERR_FLAG: u32 = 0x2000_0000;
 const SFF_MASK: u32 = 0x0000_07FF;
 const EFF_MASK: u32 = 0x1FFF_FFFF;
-const CANFD_BRS: u8 = 0x01;
-const CANFD_ESI: u8 = 0x02;
-/// Marks a `canfd_frame` as FD (Linux ≥ 6.0 sets it on every FD frame; older kernels ignore it).
-const CANFD_FDF: u8 = 0x04;
 
-/// Writes `frame` in the kernel's layout into `buf`; returns the number of bytes to send
-/// (`CAN_MTU` for classic frames, `CANFD_MTU` for FD).
-pub fn encode(frame: &Frame, buf: &mut [u8; CANFD_MTU]) -> usize {
-    *buf = [0; CANFD_MTU];
-    let mut id = frame.id();
-    if frame.is_extended() {
-        id |= EFF_FLAG;
-    }
-    let (n, flags) = match frame.kind() {
-        FrameKind::Data => (CAN_MTU, 0),
-        FrameKind::Remote => {
-            id |= RTR_FLAG;
-            (CAN_MTU, 0)
-        }
-        FrameKind::Fd { brs, esi } => (
-            CANFD_MTU,
-            CANFD_FDF | if brs { CANFD_BRS } else { 0 } | if esi { CANFD_ESI } else { 0 },
-        ),
+/// `frame` as the crate's frame, ready for `write_frame`. `None` only if the crate refuses
+/// what [`Frame`] already validated (identifier range, length), i.e. never for a built frame.
+pub fn encode(frame: &Frame) -> Option<CanAnyFrame> {
+    let id: Id = if frame.is_extended() {
+        ExtendedId::new(frame.id())?.into()
+    } else {
+        StandardId::new(u16::try_from(frame.id()).ok()?)?.into()
     };
-    buf[0..4].copy_from_slice(&id.to_ne_bytes());
-    // For a remote frame the length byte is the requested DLC.
-    buf[4] = frame.len() as u8;
-    buf[5] = flags;
-    let data = frame.data();
-    buf[8..8 + data.len()].copy_from_slice(data);
-    n
+    Some(match frame.kind() {
+        FrameKind::Data => CanDataFrame::new(id, frame.data())?.into(),
+        // For a remote frame the length is the requested DLC.
+        FrameKind::Remote => CanRemoteFrame::new_remote(id, frame.len())?.into(),
+        FrameKind::Fd { brs, esi } => {
+            let mut flags = FdFlags::empty();
+            flags.set(FdFlags::BRS, brs);
+            flags.set(FdFlags::ESI, esi);
+            // The crate sets FDF itself (Linux >= 6.0 marks every FD frame with it; older
+            // kernels ignore it).
+            CanFdFrame::with_flags(id, frame.data(), flags)?.into()
+        }
+    })
 }
 
 /// What one received datagram was.
@@ -52,59 +44,53 @@ pub fn encode(frame: &Frame, buf: &mut [u8; CANFD_MTU]) -> usize {
 pub enum Decoded {
     /// A data, remote or FD frame.
     Frame(Frame),
-    /// An error frame: its identifier and data bytes.
-    Error {
-        /// Identifier including `CAN_ERR_FLAG`.
-        can_id: u32,
-        /// The 8 data bytes.
-        data: [u8; 8],
-    },
-    /// Not a frame this transport can represent (wrong size or length byte).
+    /// An error frame from the controller driver.
+    Error(CanErrorFrame),
+    /// Not a frame this transport can represent.
     Malformed,
 }
 
-/// Reads one datagram of `n` bytes in the kernel's layout.
-pub fn decode(buf: &[u8]) -> Decoded {
-    let n = buf.len();
-    if n != CAN_MTU && n != CANFD_MTU {
-        return Decoded::Malformed;
-    }
-    let raw_id = u32::from_ne_bytes([buf[0], buf[1], buf[2], buf[3]]);
-    let len = buf[4] as usize;
-    let flags = buf[5];
-    if raw_id & ERR_FLAG != 0 {
-        let mut data = [0u8; 8];
-        data.copy_from_slice(&buf[8..16]);
-        return Decoded::Error {
-            can_id: raw_id,
-            data,
-        };
-    }
-    let extended = raw_id & EFF_FLAG != 0;
-    let id = raw_id & if extended { EFF_MASK } else { SFF_MASK };
-    let built = if n == CANFD_MTU {
-        match buf.get(8..8 + len) {
-            Some(d) => Frame::fd(
-                id,
-                extended,
-                d,
-                flags & CANFD_BRS != 0,
-                flags & CANFD_ESI != 0,
-            ),
-            None => return Decoded::Malformed,
-        }
-    } else if raw_id & RTR_FLAG != 0 {
-        Frame::remote(id, extended, len as u8)
-    } else {
-        match buf.get(8..8 + len) {
-            Some(d) if len <= 8 => Frame::new(id, extended, d),
-            _ => return Decoded::Malformed,
-        }
+/// Reads one frame as the crate delivered it.
+pub fn decode(frame: CanAnyFrame) -> Decoded {
+    let (id, ext) = (frame.raw_id(), frame.is_extended());
+    let built = match frame {
+        CanAnyFrame::Error(e) => return Decoded::Error(e),
+        CanAnyFrame::Normal(f) => Frame::new(id, ext, f.data()),
+        // The crate clamps a classic length to 8; a remote frame's DLC is its only content.
+        CanAnyFrame::Remote(f) => match u8::try_from(f.dlc()) {
+            Ok(dlc) => Frame::remote(id, ext, dlc),
+            Err(_) => return Decoded::Malformed,
+        },
+        CanAnyFrame::Fd(f) => Frame::fd(id, ext, f.data(), f.is_brs(), f.is_esi()),
     };
     match built {
         Ok(f) => Decoded::Frame(f),
         Err(_) => Decoded::Malformed,
     }
+}
+
+/// An error frame decoded by the crate ([`CanError`]: one cause per class bit, in the
+/// kernel's bit order), as this crate's transport-neutral [`ErrorReport`]. A facet (controller,
+/// protocol, transceiver, counters) is filled only when its class bit is set: the kernel leaves
+/// the other data bytes undefined. `classes` keeps every class bit, known or not.
+pub fn error_report(frame: CanErrorFrame, t_ns: u64) -> (ErrorReport, CanError) {
+    let classes = frame.error_bits();
+    let err = frame.into_error();
+    let protocol = err.protocol().map_or([0, 0], |(types, location)| {
+        [types.bits(), location.as_raw()]
+    });
+    let transceiver = err.transceiver().map_or(0, |(canh, canl)| {
+        canh.map_or(0, |h| h as u8) | canl.map_or(0, |l| l as u8)
+    });
+    let report = ErrorReport {
+        t_ns,
+        classes,
+        controller: err.controller().map_or(0, |p: ControllerProblems| p.bits()),
+        protocol,
+        transceiver,
+        counters: err.counters(),
+    };
+    (report, err)
 }
 
 /// The kernel receive filters (`struct can_filter` pairs `(can_id, can_mask)`) for `filter`;
@@ -166,40 +152,45 @@ pub fn recv_errno(errno: i32) -> RecvFailure {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::can::bus::{err_class, err_crtl, BusState};
 
-    fn round_trip(f: Frame) -> (usize, Decoded) {
-        let mut buf = [0u8; CANFD_MTU];
-        let n = encode(&f, &mut buf);
-        (n, decode(&buf[..n]))
+    fn round_trip(f: Frame) -> Decoded {
+        decode(encode(&f).expect("every built frame encodes"))
     }
 
-    // Byte layouts from linux/can.h: can_id (host order) | len | flags/pad | res0 | len8_dlc
-    // | data.
+    // What reaches the kernel: the crate's id word (flags as in linux/can.h), length and FD
+    // flags.
     #[test]
     fn classic_layout() {
-        let mut buf = [0u8; CANFD_MTU];
-        let f = Frame::standard(0x123, &[0xDE, 0xAD]).unwrap();
-        assert_eq!(encode(&f, &mut buf), 16);
-        assert_eq!(&buf[0..4], &0x123u32.to_ne_bytes());
-        assert_eq!(buf[4], 2);
-        assert_eq!(&buf[8..10], &[0xDE, 0xAD]);
-        let e = Frame::new(0x18DA_F110, true, &[]).unwrap();
-        encode(&e, &mut buf);
-        assert_eq!(&buf[0..4], &(0x18DA_F110u32 | 0x8000_0000).to_ne_bytes());
-        let r = Frame::remote(0x7FF, false, 3).unwrap();
-        encode(&r, &mut buf);
-        assert_eq!(&buf[0..4], &(0x7FFu32 | 0x4000_0000).to_ne_bytes());
-        assert_eq!(buf[4], 3);
+        let f = encode(&Frame::standard(0x123, &[0xDE, 0xAD]).unwrap()).unwrap();
+        assert!(matches!(f, CanAnyFrame::Normal(_)));
+        assert_eq!(
+            (f.id_word(), f.len(), f.data()),
+            (0x123, 2, &[0xDE, 0xAD][..])
+        );
+        let e = encode(&Frame::new(0x18DA_F110, true, &[]).unwrap()).unwrap();
+        assert_eq!(e.id_word(), 0x18DA_F110 | 0x8000_0000);
+        // An extended id that fits 11 bits stays extended.
+        let small = encode(&Frame::new(0x10, true, &[]).unwrap()).unwrap();
+        assert_eq!(small.id_word(), 0x10 | 0x8000_0000);
+        let r = encode(&Frame::remote(0x7FF, false, 3).unwrap()).unwrap();
+        assert!(matches!(r, CanAnyFrame::Remote(_)));
+        assert_eq!((r.id_word(), r.dlc()), (0x7FF | 0x4000_0000, 3));
     }
 
     #[test]
     fn fd_layout() {
-        let mut buf = [0u8; CANFD_MTU];
-        let f = Frame::fd(0x42, false, &[7; 12], true, true).unwrap();
-        assert_eq!(encode(&f, &mut buf), 72);
-        assert_eq!(buf[4], 12);
-        assert_eq!(buf[5], CANFD_FDF | CANFD_BRS | CANFD_ESI);
-        assert_eq!(&buf[8..20], &[7; 12]);
+        let f = encode(&Frame::fd(0x42, false, &[7; 12], true, true).unwrap()).unwrap();
+        let CanAnyFrame::Fd(fd) = f else {
+            panic!("{f:?}")
+        };
+        assert_eq!(fd.flags(), FdFlags::FDF | FdFlags::BRS | FdFlags::ESI);
+        assert_eq!((fd.len(), fd.data()), (12, &[7; 12][..]));
+        let plain = encode(&Frame::fd(0x42, false, &[1; 8], false, false).unwrap()).unwrap();
+        let CanAnyFrame::Fd(plain) = plain else {
+            panic!("an FD frame of 8 bytes is still FD: {plain:?}")
+        };
+        assert_eq!(plain.flags(), FdFlags::FDF);
     }
 
     #[test]
@@ -208,35 +199,66 @@ mod tests {
             Frame::standard(0, &[]).unwrap(),
             Frame::standard(0x7FF, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap(),
             Frame::new(0x1FFF_FFFF, true, &[9]).unwrap(),
+            Frame::new(0x7FF, true, &[9]).unwrap(),
             Frame::remote(0x10, true, 8).unwrap(),
+            Frame::remote(0x10, false, 0).unwrap(),
             Frame::fd(0x10, false, &[3; 64], false, false).unwrap(),
             Frame::fd(0x1234, true, &[], true, false).unwrap(),
+            Frame::fd(0x1234, true, &[5; 48], false, true).unwrap(),
         ] {
-            assert_eq!(round_trip(f).1, Decoded::Frame(f), "{f:?}");
+            assert_eq!(round_trip(f), Decoded::Frame(f), "{f:?}");
         }
     }
 
+    fn report(can_id: u32, data: &[u8]) -> ErrorReport {
+        let frame = CanErrorFrame::new_error(can_id, data).unwrap();
+        // Through the same path as a received frame.
+        let Decoded::Error(frame) = decode(CanAnyFrame::from(frame)) else {
+            panic!("not an error frame")
+        };
+        error_report(frame, 7).0
+    }
+
+    // Error frames as linux/can/error.h defines them and drivers (can_bus_off(),
+    // can_change_state() in drivers/net/can/dev) send them: the same reports
+    // ErrorReport::decode gives for the in-memory bus.
     #[test]
-    fn error_frames_and_garbage() {
-        let mut buf = [0u8; 16];
-        buf[0..4].copy_from_slice(&0x2000_0040u32.to_ne_bytes());
-        buf[8 + 1] = 0x10;
+    fn error_frames_decode_like_the_kernel_header() {
+        let warn = report(0x2000_0004, &[0, err_crtl::TX_WARNING]);
         assert_eq!(
-            decode(&buf),
-            Decoded::Error {
-                can_id: 0x2000_0040,
-                data: [0, 0x10, 0, 0, 0, 0, 0, 0]
-            }
+            warn,
+            ErrorReport::decode(0x2000_0004, &[0, 0x08, 0, 0, 0, 0, 0, 0], 7)
         );
-        assert_eq!(decode(&buf[..10]), Decoded::Malformed);
-        let mut bad = [0u8; 16];
-        bad[4] = 9; // classic frame claiming 9 bytes
-        assert_eq!(decode(&bad), Decoded::Malformed);
-        let mut badfd = [0u8; 72];
-        badfd[4] = 13; // not an FD length
-        assert_eq!(decode(&badfd), Decoded::Malformed);
-        badfd[4] = 200;
-        assert_eq!(decode(&badfd), Decoded::Malformed);
+        assert_eq!(warn.state(), Some(BusState::ErrorWarning));
+        let passive = report(
+            err_class::CRTL | err_class::CNT,
+            &[0, err_crtl::TX_PASSIVE, 0, 0, 0, 0, 0x90, 0x85],
+        );
+        assert_eq!(passive.counters, Some((0x90, 0x85)));
+        assert_eq!(passive.state(), Some(BusState::ErrorPassive));
+        let off = report(err_class::BUSOFF, &[]);
+        assert_eq!(
+            (off.classes, off.state()),
+            (err_class::BUSOFF, Some(BusState::BusOff))
+        );
+        let rs = report(err_class::RESTARTED, &[]);
+        assert!(rs.restarted());
+        assert_eq!(rs.state(), Some(BusState::Active));
+        // Protocol (bit-stuffing in the data section) and transceiver (CANH and CANL no wire,
+        // as etas_es58x sends it): raw bytes kept.
+        let prot = report(err_class::PROT | err_class::TRX, &[0, 0, 0x04, 0x0A, 0x44]);
+        assert_eq!((prot.protocol, prot.transceiver), ([0x04, 0x0A], 0x44));
+        // An unknown class bit is kept; no counters without CAN_ERR_CNT.
+        let odd = report(0x0400 | err_class::ACK, &[0, 0, 0, 0, 0, 0, 1, 2]);
+        assert_eq!((odd.classes, odd.counters), (0x0420, None));
+        assert_eq!(odd.state(), None);
+    }
+
+    #[test]
+    fn a_facet_without_its_class_bit_is_not_read() {
+        // Byte 1 is undefined unless CAN_ERR_CRTL is set: not reported as controller status.
+        let r = report(err_class::ACK, &[0, err_crtl::TX_PASSIVE]);
+        assert_eq!((r.controller, r.state()), (0, None));
     }
 
     #[test]
@@ -251,7 +273,7 @@ mod tests {
         // The kernel's match rule: (received_id & mask) == (filter_id & mask).
         let matches = |(fid, m): (u32, u32), rid: u32| rid & m == fid & m;
         assert!(matches(f[0], 0x100));
-        assert!(matches(f[0], 0x100 | RTR_FLAG));
+        assert!(matches(f[0], 0x100 | 0x4000_0000)); // RTR
         assert!(!matches(f[0], 0x100 | EFF_FLAG));
         assert!(!matches(f[0], 0x101));
         assert!(matches(f[1], 0x100 | EFF_FLAG));

@@ -119,7 +119,7 @@ fn timing(s: &Scenario) -> R {
     )?;
     let dt = s.internal_step_ns();
     let out = s.output_period_ns();
-    if out % dt != 0 {
+    if !out.is_multiple_of(dt) {
         return Err(bad(
             "timing.output_rate_hz",
             format!(
