@@ -59,7 +59,11 @@ impl Tf {
         };
         let reflected: Vec<Complex64> = rhp.iter().map(|z| -z.conj()).collect();
         let mirror = Poly::from_roots(&reflected);
-        let sign = if rhp.len().is_multiple_of(2) { 1.0 } else { -1.0 };
+        let sign = if rhp.len().is_multiple_of(2) {
+            1.0
+        } else {
+            -1.0
+        };
         let g_plus = Tf::new(rhp_factor.scale(sign), mirror.clone());
         let g_minus = Tf::new((&rest * &mirror).scale(sign), self.den().clone());
         match (g_minus, g_plus) {

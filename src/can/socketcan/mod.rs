@@ -15,6 +15,58 @@
 //!   up again, then reports `State(Active)`. If the interface is unregistered (`ENODEV`; e.g. a
 //!   USB adapter unplugged, or `ip link del`) the now unbound socket is closed and reopened by
 //!   name once the interface exists again.
+//! - **Receive drops** ([`BusStats::rx_dropped`]) are the kernel's count for the socket
+//!   (`sk_drops`: frames lost because the receive queue was full), read when the stats are
+//!   asked for, not carried on every frame; see *Drop counter* below.
+//!
+//! # On the `socketcan` crate
+//!
+//! The socket is the crate's [`CanFdSocket`]: filters, error mask, FD frames and timestamps
+//! are set through its [`SocketOptions`](socketcan::SocketOptions), frames are sent with
+//! `write_frame` and received with `read_frame_with_timestamps`, error frames are decoded by
+//! its [`CanError`](socketcan::CanError) (one cause per class bit, controller status as
+//! [`ControllerProblems`](socketcan::errors::ControllerProblems)) and mapped to the
+//! transport-neutral [`ErrorReport`](crate::can::bus::ErrorReport) in [`wire`]. What stays
+//! here, because the crate lacks it:
+//!
+//! - **Opening unbound.** The crate's `open` binds at once, so frames arriving between `bind`
+//!   and `CAN_RAW_FILTER` would pass unfiltered. The socket is made with `socket2` (the
+//!   crate's own socket type), wrapped with `CanFdSocket::from(OwnedFd)`, configured, and only
+//!   then bound with a [`CanAddr`](socketcan::CanAddr).
+//! - **Tokio registration with `ERROR` interest.** The crate's async socket registers for
+//!   readable/writable only: an interface going down raises only `EPOLLERR` (`sk_err =
+//!   ENETDOWN`), which a readable wait never sees. It would also own the socket, which here is
+//!   shared with the synchronous sender on the control thread.
+//! - **Down/up and re-open**, with the interface flags read by `SIOCGIFFLAGS` on the CAN
+//!   socket: the crate only knows interface state through netlink, which the shipped unit's
+//!   `RestrictAddressFamilies=AF_CAN AF_UNIX` forbids.
+//! - **The bus-state machine** (warning, passive, bus-off, restarted; changes only): the crate
+//!   decodes one frame, it keeps no state.
+//!
+//! # Drop counter
+//!
+//! The former receive was a hand-written `recvmsg` that also parsed `SO_RXQ_OVFL`, the
+//! socket's drop count attached to every frame. The crate's receive does not parse it, and
+//! nothing in the daemon needs the count per frame: only [`BusStats`] reports it. The same
+//! kernel counter is read on demand with `getsockopt(SO_MEMINFO)` (`SK_MEMINFO_DROPS`), and it
+//! is never older than the last frame's. Measured in the VM (TCG, so slow in absolute terms)
+//! with `benches/socketcan_rx.rs` (command in the file), 4 runs, 2026-12-17:
+//!
+//! - 2000 frames into a 4 KiB receive buffer, 11 read: `SO_MEMINFO` says 1989 dropped
+//!   (= 2000 - 11), while no frame read carried an `SO_RXQ_OVFL` count (the kernel attaches it
+//!   only to frames queued after a drop); the next frame to arrive carried 1989. So the
+//!   per-frame count lags until traffic resumes, and reads 0 after a flood followed by silence.
+//! - Receive cost per frame: crate 2.8-3.0 µs, hand-written `recvmsg` with `SO_RXQ_OVFL`
+//!   2.6-2.9 µs (medians of 200 batches of 100): within the run-to-run spread.
+//! - One `getsockopt(SO_MEMINFO)`: 1.0-1.8 µs, paid only when the stats are asked for.
+//!
+//! So the count is read on demand and the custom `recvmsg` is gone.
+//!
+//! `unsafe` blocks in this module: 14 before the move to the crate (`sys.rs` 13: socket,
+//! setsockopt, bind, recvmsg and its control messages, send, if_nametoindex, ioctl; `rx.rs`
+//! 1), 2 after (the `AsyncFd` registration in `rx.rs`, whose contract is I/O safety of the
+//! shared descriptor; the `SIOCGIFFLAGS` ioctl in `sys.rs`). Counted with
+//! `grep -o 'unsafe {' src/can/socketcan/*.rs`.
 
 mod rx;
 mod sys;
