@@ -228,7 +228,7 @@ pub struct BusStats {
     /// Error frames received.
     pub error_frames: u64,
     /// Frames lost before this node could read them: the kernel's socket receive-queue drop
-    /// count (`SO_RXQ_OVFL`), or the in-memory queue's overflow.
+    /// count (`SO_MEMINFO`, read when the stats are taken), or the in-memory queue's overflow.
     pub rx_dropped: u64,
     /// Received frames that could not be represented (malformed length) and were skipped.
     pub rx_malformed: u64,
