@@ -23,6 +23,7 @@ mod plant;
 #[path = "../plant_support/mod.rs"]
 mod plant_support;
 mod queue_full;
+mod rx_drops;
 mod rx_timestamps;
 mod support;
 mod tx_candump;
