@@ -32,7 +32,10 @@ fn a_flood_then_silence_counts_every_lost_frame() {
             }
         }
         let s = rx.stats();
-        assert!(s.rx_dropped > 0, "the flood did not overflow the queue: {s:?}");
+        assert!(
+            s.rx_dropped > 0,
+            "the flood did not overflow the queue: {s:?}"
+        );
         assert_eq!(
             n + s.rx_dropped,
             N,

@@ -66,7 +66,7 @@
 //! setsockopt, bind, recvmsg and its control messages, send, if_nametoindex, ioctl; `rx.rs`
 //! 1), 2 after (the `AsyncFd` registration in `rx.rs`, whose contract is I/O safety of the
 //! shared descriptor; the `SIOCGIFFLAGS` ioctl in `sys.rs`). Counted with
-//! `grep -o 'unsafe {' src/can/socketcan/*.rs`.
+//! `grep -o 'unsafe [{]' src/can/socketcan/*.rs`.
 
 mod rx;
 mod sys;
