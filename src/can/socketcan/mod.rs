@@ -296,6 +296,118 @@ impl AsRawFd for FdRef {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::can::bus::{BusEvent, BusRx, BusState};
+    use std::os::fd::OwnedFd;
+    use std::os::unix::net::UnixDatagram;
+
+    /// A node whose socket is one end of a Unix datagram pair instead of CAN_RAW (this
+    /// kernel has no CAN): the crate's send and receive, the decoding and the counters all
+    /// run as on a CAN socket; the peer end plays the kernel. The interface state paths need
+    /// a real interface and are in the vcan suite.
+    fn node_on_a_pair() -> (SocketCanTx, SocketCanRx, UnixDatagram) {
+        let (ours, kernel) = UnixDatagram::pair().unwrap();
+        ours.set_nonblocking(true).unwrap();
+        let sock = Arc::new(CanFdSocket::from(OwnedFd::from(ours)));
+        let shared = Arc::new(Shared {
+            cfg: SocketCanConfig::new("pair0"),
+            sock: RwLock::new(Some(sock.clone())),
+            counters: Counters::default(),
+            drops_base: AtomicU64::new(0),
+        });
+        let tx = SocketCanTx {
+            shared: shared.clone(),
+        };
+        (tx, SocketCanRx::new(shared, sock, 1, true), kernel)
+    }
+
+    /// `struct can_frame` / `struct canfd_frame` bytes (linux/can.h): can_id (host order),
+    /// len, flags, 2 reserved, data.
+    fn kernel_bytes(can_id: u32, flags: u8, data: &[u8], fd: bool) -> Vec<u8> {
+        let mut b = vec![0u8; if fd { 72 } else { 16 }];
+        b[0..4].copy_from_slice(&can_id.to_ne_bytes());
+        b[4] = data.len() as u8;
+        b[5] = flags;
+        b[8..8 + data.len()].copy_from_slice(data);
+        b
+    }
+
+    #[test]
+    fn sent_frames_have_the_kernel_layout() {
+        let (tx, _rx, kernel) = node_on_a_pair();
+        let mut got = [0u8; 128];
+        for (frame, bytes) in [
+            (
+                Frame::standard(0x123, &[0xDE, 0xAD]).unwrap(),
+                kernel_bytes(0x123, 0, &[0xDE, 0xAD], false),
+            ),
+            (
+                Frame::new(0x18DA_F110, true, &[1]).unwrap(),
+                kernel_bytes(0x18DA_F110 | 0x8000_0000, 0, &[1], false),
+            ),
+            (
+                Frame::remote(0x7FF, false, 3).unwrap(),
+                // For a remote frame the length byte is the requested DLC, no data.
+                {
+                    let mut b = kernel_bytes(0x7FF | 0x4000_0000, 0, &[], false);
+                    b[4] = 3;
+                    b
+                },
+            ),
+            (
+                Frame::fd(0x42, false, &[7; 12], true, true).unwrap(),
+                // FDF | BRS | ESI.
+                kernel_bytes(0x42, 0x04 | 0x01 | 0x02, &[7; 12], true),
+            ),
+        ] {
+            assert_eq!(tx.try_send(&frame).unwrap(), SendOutcome::Sent);
+            let n = kernel.recv(&mut got).unwrap();
+            assert_eq!(&got[..n], &bytes[..], "{frame:?}");
+        }
+        assert_eq!(tx.stats().sent, 4);
+    }
+
+    #[tokio::test]
+    async fn received_datagrams_become_events_and_garbage_is_counted() {
+        let (_tx, mut rx, kernel) = node_on_a_pair();
+        kernel
+            .send(&kernel_bytes(0x123, 0, &[1, 2], false))
+            .unwrap();
+        kernel.send(&[0u8; 20]).unwrap(); // no frame size: skipped, counted
+        kernel
+            .send(&kernel_bytes(0x2000_0040, 0, &[0; 8], false)) // bus-off
+            .unwrap();
+        kernel
+            .send(&kernel_bytes(0x8000_1234, 0x04 | 0x01, &[9; 16], true))
+            .unwrap();
+        let mut evs = Vec::new();
+        for _ in 0..4 {
+            evs.push(rx.recv().await.unwrap());
+        }
+        let BusEvent::Frame(r) = evs[0] else {
+            panic!("{evs:?}")
+        };
+        assert_eq!(r.frame, Frame::standard(0x123, &[1, 2]).unwrap());
+        assert!(r.t_ns > 0);
+        assert!(
+            matches!(evs[1], BusEvent::Error(e) if e.classes == err_class::BUSOFF),
+            "{evs:?}"
+        );
+        assert_eq!(evs[2], BusEvent::State(BusState::BusOff));
+        let BusEvent::Frame(r) = evs[3] else {
+            panic!("{evs:?}")
+        };
+        assert_eq!(
+            r.frame,
+            Frame::fd(0x1234, true, &[9; 16], true, false).unwrap()
+        );
+        let s = rx.stats();
+        assert_eq!(
+            (s.received, s.error_frames, s.rx_malformed, s.rx_dropped),
+            (2, 1, 1, 0),
+            "{s:?}"
+        );
+        assert_eq!(rx.state(), BusState::BusOff);
+    }
 
     #[test]
     fn missing_interface_is_named_in_the_error() {
