@@ -1,5 +1,4 @@
-//! Opening the socket, and the two things about an interface the `socketcan` crate cannot
-//! tell through a CAN socket.
+//! Opening the socket, and two reads the `socketcan` crate has no call for.
 //!
 //! The socket is made unbound with `socket2` (the crate's own `open` binds first, and frames
 //! that arrive between `bind` and `CAN_RAW_FILTER` would slip past the filter), handed to the
@@ -99,8 +98,8 @@ pub fn rx_drops(sock: &CanFdSocket) -> io::Result<Option<u32>> {
         .map(|b| u32::from_ne_bytes([b[0], b[1], b[2], b[3]])))
 }
 
-/// `SO_MEMINFO` (`asm-generic/socket.h`; the same on every architecture Linux CAN runs on
-/// except mips/sparc/parisc/alpha, which this daemon does not target).
+/// `SO_MEMINFO`: 55 in `asm-generic/socket.h` (x86, arm, riscv) and on mips; sparc's differs
+/// and is no target of this daemon. Not exported by the `libc` crate for linux-gnu.
 const SO_MEMINFO: libc::c_int = 55;
 
 /// `struct ifreq` as `SIOCGIFFLAGS` uses it: the name, then `ifru_flags` at the start of the
