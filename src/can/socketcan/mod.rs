@@ -15,14 +15,69 @@
 //!   up again, then reports `State(Active)`. If the interface is unregistered (`ENODEV`; e.g. a
 //!   USB adapter unplugged, or `ip link del`) the now unbound socket is closed and reopened by
 //!   name once the interface exists again.
+//! - **Receive drops** ([`BusStats::rx_dropped`]) are the kernel's count for the socket
+//!   (`sk_drops`: frames lost because the receive queue was full), read when the stats are
+//!   asked for, not carried on every frame; see *Drop counter* below.
+//!
+//! # On the `socketcan` crate
+//!
+//! The socket is the crate's [`CanFdSocket`]: filters, error mask, FD frames and timestamps
+//! are set through its [`SocketOptions`](socketcan::SocketOptions), frames are sent with
+//! `write_frame` and received with `read_frame_with_timestamps`, error frames are decoded by
+//! its [`CanError`](socketcan::CanError) (one cause per class bit, controller status as
+//! [`ControllerProblems`](socketcan::errors::ControllerProblems)) and mapped to the
+//! transport-neutral [`ErrorReport`](crate::can::bus::ErrorReport) in [`wire`]. What stays
+//! here, because the crate lacks it:
+//!
+//! - **Opening unbound.** The crate's `open` binds at once, so frames arriving between `bind`
+//!   and `CAN_RAW_FILTER` would pass unfiltered. The socket is made with `socket2` (the
+//!   crate's own socket type), wrapped with `CanFdSocket::from(OwnedFd)`, configured, and only
+//!   then bound with a [`CanAddr`](socketcan::CanAddr).
+//! - **Tokio registration with `ERROR` interest.** The crate's async socket registers for
+//!   readable/writable only: an interface going down raises only `EPOLLERR` (`sk_err =
+//!   ENETDOWN`), which a readable wait never sees. It would also own the socket, which here is
+//!   shared with the synchronous sender on the control thread.
+//! - **Down/up and re-open**, with the interface flags read by `SIOCGIFFLAGS` on the CAN
+//!   socket: the crate only knows interface state through netlink, which the shipped unit's
+//!   `RestrictAddressFamilies=AF_CAN AF_UNIX` forbids.
+//! - **The bus-state machine** (warning, passive, bus-off, restarted; changes only): the crate
+//!   decodes one frame, it keeps no state.
+//!
+//! # Drop counter
+//!
+//! The former receive was a hand-written `recvmsg` that also parsed `SO_RXQ_OVFL`, the
+//! socket's drop count attached to every frame. The crate's receive does not parse it, and
+//! nothing in the daemon needs the count per frame: only [`BusStats`] reports it. The same
+//! kernel counter is read on demand with `getsockopt(SO_MEMINFO)` (`SK_MEMINFO_DROPS`), and it
+//! is never older than the last frame's. Measured in the VM (TCG, so slow in absolute terms)
+//! with `benches/socketcan_rx.rs` (command in the file), 4 runs, 2026-12-17:
+//!
+//! - 2000 frames into a 4 KiB receive buffer, 11 read: `SO_MEMINFO` says 1989 dropped
+//!   (= 2000 - 11), while no frame read carried an `SO_RXQ_OVFL` count (the kernel attaches it
+//!   only to frames queued after a drop); the next frame to arrive carried 1989. So the
+//!   per-frame count lags until traffic resumes, and reads 0 after a flood followed by silence.
+//! - Receive cost per frame: crate 2.8-3.0 µs, hand-written `recvmsg` with `SO_RXQ_OVFL`
+//!   2.6-2.9 µs (medians of 200 batches of 100): within the run-to-run spread.
+//! - One `getsockopt(SO_MEMINFO)`: 1.0-1.8 µs, paid only when the stats are asked for.
+//!
+//! So the count is read on demand and the custom `recvmsg` is gone.
+//!
+//! `unsafe` blocks in this module: 14 before the move to the crate (`sys.rs` 13: socket,
+//! setsockopt, bind, recvmsg and its control messages, send, if_nametoindex, ioctl; `rx.rs`
+//! 1), 2 after (the `AsyncFd` registration in `rx.rs`, whose contract is I/O safety of the
+//! shared descriptor; the `SIOCGIFFLAGS` ioctl in `sys.rs`). Counted with
+//! `grep -o 'unsafe [{]' src/can/socketcan/*.rs`.
 
 mod rx;
 mod sys;
 pub mod wire;
 
-use std::os::fd::{AsRawFd, OwnedFd, RawFd};
+use std::os::fd::{AsRawFd, RawFd};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, RwLock, RwLockReadGuard, RwLockWriteGuard};
 use std::time::Duration;
+
+use socketcan::{CanFdSocket, Socket as _};
 
 use crate::can::bus::{err_class, Bus, BusError, BusStats, BusTx, Counters, RxFilter, SendOutcome};
 use crate::can::frame::Frame;
@@ -71,16 +126,18 @@ pub struct SocketCanBus {
 struct Shared {
     cfg: SocketCanConfig,
     /// `None` while the interface is gone.
-    sock: RwLock<Option<Arc<OwnedFd>>>,
+    sock: RwLock<Option<Arc<CanFdSocket>>>,
     counters: Counters,
+    /// Kernel drop counts of sockets closed before the current one.
+    drops_base: AtomicU64,
 }
 
 impl Shared {
-    fn sock(&self) -> RwLockReadGuard<'_, Option<Arc<OwnedFd>>> {
+    fn sock(&self) -> RwLockReadGuard<'_, Option<Arc<CanFdSocket>>> {
         // The guarded value is a plain Option swap: a panic elsewhere cannot leave it torn.
         self.sock.read().unwrap_or_else(|p| p.into_inner())
     }
-    fn sock_mut(&self) -> RwLockWriteGuard<'_, Option<Arc<OwnedFd>>> {
+    fn sock_mut(&self) -> RwLockWriteGuard<'_, Option<Arc<CanFdSocket>>> {
         self.sock.write().unwrap_or_else(|p| p.into_inner())
     }
     fn io(&self, op: &'static str, source: std::io::Error) -> BusError {
@@ -90,11 +147,35 @@ impl Shared {
             source,
         }
     }
+
+    /// Closes the current socket (the interface is gone), keeping its drop count.
+    fn close(&self) {
+        let mut sock = self.sock_mut();
+        if let Some(s) = sock.take() {
+            self.drops_base.fetch_add(drops_of(&s), Ordering::Relaxed);
+        }
+    }
+
+    /// The counters, with the kernel's receive drops read now (`SO_MEMINFO`) rather than
+    /// carried on every frame: see the module doc.
+    fn stats(&self) -> BusStats {
+        let sock = self.sock();
+        let mut s = self.counters.snapshot();
+        s.rx_dropped =
+            self.drops_base.load(Ordering::Relaxed) + sock.as_deref().map_or(0, drops_of);
+        s
+    }
+}
+
+/// A socket's receive drops; 0 if the kernel will not tell (`SO_MEMINFO` is in every kernel
+/// since 4.6, so this is only a closed race with the interface vanishing).
+fn drops_of(sock: &CanFdSocket) -> u64 {
+    sys::rx_drops(sock).ok().flatten().map_or(0, u64::from)
 }
 
 /// Opens the socket as configured, mapping failures to errors that name the interface.
 /// Returns the socket and the interface index it is bound to.
-fn open_socket(cfg: &SocketCanConfig) -> Result<(OwnedFd, libc::c_int), BusError> {
+fn open_socket(cfg: &SocketCanConfig) -> Result<(CanFdSocket, u32), BusError> {
     let filters = wire::kernel_filters(&cfg.filter);
     if let Some(f) = &filters {
         let max = libc::CAN_RAW_FILTER_MAX as usize;
@@ -129,7 +210,7 @@ impl SocketCanBus {
     /// event is then `State(Down)`.
     pub fn open(cfg: SocketCanConfig) -> Result<Self, BusError> {
         let (fd, ifindex) = open_socket(&cfg)?;
-        let up = sys::iface_up(fd.as_raw_fd(), &cfg.iface).map_err(|e| BusError::Io {
+        let up = sys::iface_up(&fd, &cfg.iface).map_err(|e| BusError::Io {
             iface: cfg.iface.clone(),
             op: "ioctl(SIOCGIFFLAGS)",
             source: e,
@@ -139,6 +220,7 @@ impl SocketCanBus {
             cfg,
             sock: RwLock::new(Some(fd.clone())),
             counters: Counters::default(),
+            drops_base: AtomicU64::new(0),
         });
         Ok(SocketCanBus {
             tx: SocketCanTx {
@@ -162,7 +244,7 @@ impl Bus for SocketCanBus {
     }
 }
 
-/// Sending half: a plain non-blocking `send(2)` on the node's socket, from any thread.
+/// Sending half: the crate's non-blocking `write_frame` on the node's socket, from any thread.
 #[derive(Clone)]
 pub struct SocketCanTx {
     shared: Arc<Shared>,
@@ -177,12 +259,16 @@ impl SocketCanTx {
 
 impl BusTx for SocketCanTx {
     fn try_send(&self, frame: &Frame) -> Result<SendOutcome, BusError> {
-        let mut buf = [0u8; wire::CANFD_MTU];
-        let n = wire::encode(frame, &mut buf);
+        let Some(out) = wire::encode(frame) else {
+            return Err(self.shared.io(
+                "send (frame the socketcan crate refuses)",
+                std::io::ErrorKind::InvalidInput.into(),
+            ));
+        };
         let sock = self.shared.sock();
         let outcome = match sock.as_ref() {
             None => SendOutcome::Dropped(crate::can::bus::DropReason::Down),
-            Some(fd) => match sys::send(fd.as_raw_fd(), &buf[..n]) {
+            Some(s) => match s.write_frame(&out) {
                 Ok(()) => SendOutcome::Sent,
                 Err(e) => match e.raw_os_error().and_then(wire::send_errno) {
                     Some(reason) => SendOutcome::Dropped(reason),
@@ -194,12 +280,12 @@ impl BusTx for SocketCanTx {
     }
 
     fn stats(&self) -> BusStats {
-        self.shared.counters.snapshot()
+        self.shared.stats()
     }
 }
 
 /// A shared socket as tokio's `AsyncFd` wants it.
-struct FdRef(Arc<OwnedFd>);
+struct FdRef(Arc<CanFdSocket>);
 
 impl AsRawFd for FdRef {
     fn as_raw_fd(&self) -> RawFd {
@@ -210,6 +296,118 @@ impl AsRawFd for FdRef {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::can::bus::{BusEvent, BusRx, BusState};
+    use std::os::fd::OwnedFd;
+    use std::os::unix::net::UnixDatagram;
+
+    /// A node whose socket is one end of a Unix datagram pair instead of CAN_RAW (this
+    /// kernel has no CAN): the crate's send and receive, the decoding and the counters all
+    /// run as on a CAN socket; the peer end plays the kernel. The interface state paths need
+    /// a real interface and are in the vcan suite.
+    fn node_on_a_pair() -> (SocketCanTx, SocketCanRx, UnixDatagram) {
+        let (ours, kernel) = UnixDatagram::pair().unwrap();
+        ours.set_nonblocking(true).unwrap();
+        let sock = Arc::new(CanFdSocket::from(OwnedFd::from(ours)));
+        let shared = Arc::new(Shared {
+            cfg: SocketCanConfig::new("pair0"),
+            sock: RwLock::new(Some(sock.clone())),
+            counters: Counters::default(),
+            drops_base: AtomicU64::new(0),
+        });
+        let tx = SocketCanTx {
+            shared: shared.clone(),
+        };
+        (tx, SocketCanRx::new(shared, sock, 1, true), kernel)
+    }
+
+    /// `struct can_frame` / `struct canfd_frame` bytes (linux/can.h): can_id (host order),
+    /// len, flags, 2 reserved, data.
+    fn kernel_bytes(can_id: u32, flags: u8, data: &[u8], fd: bool) -> Vec<u8> {
+        let mut b = vec![0u8; if fd { 72 } else { 16 }];
+        b[0..4].copy_from_slice(&can_id.to_ne_bytes());
+        b[4] = data.len() as u8;
+        b[5] = flags;
+        b[8..8 + data.len()].copy_from_slice(data);
+        b
+    }
+
+    #[test]
+    fn sent_frames_have_the_kernel_layout() {
+        let (tx, _rx, kernel) = node_on_a_pair();
+        let mut got = [0u8; 128];
+        for (frame, bytes) in [
+            (
+                Frame::standard(0x123, &[0xDE, 0xAD]).unwrap(),
+                kernel_bytes(0x123, 0, &[0xDE, 0xAD], false),
+            ),
+            (
+                Frame::new(0x18DA_F110, true, &[1]).unwrap(),
+                kernel_bytes(0x18DA_F110 | 0x8000_0000, 0, &[1], false),
+            ),
+            (
+                Frame::remote(0x7FF, false, 3).unwrap(),
+                // For a remote frame the length byte is the requested DLC, no data.
+                {
+                    let mut b = kernel_bytes(0x7FF | 0x4000_0000, 0, &[], false);
+                    b[4] = 3;
+                    b
+                },
+            ),
+            (
+                Frame::fd(0x42, false, &[7; 12], true, true).unwrap(),
+                // FDF | BRS | ESI.
+                kernel_bytes(0x42, 0x04 | 0x01 | 0x02, &[7; 12], true),
+            ),
+        ] {
+            assert_eq!(tx.try_send(&frame).unwrap(), SendOutcome::Sent);
+            let n = kernel.recv(&mut got).unwrap();
+            assert_eq!(&got[..n], &bytes[..], "{frame:?}");
+        }
+        assert_eq!(tx.stats().sent, 4);
+    }
+
+    #[tokio::test]
+    async fn received_datagrams_become_events_and_garbage_is_counted() {
+        let (_tx, mut rx, kernel) = node_on_a_pair();
+        kernel
+            .send(&kernel_bytes(0x123, 0, &[1, 2], false))
+            .unwrap();
+        kernel.send(&[0u8; 20]).unwrap(); // no frame size: skipped, counted
+        kernel
+            .send(&kernel_bytes(0x2000_0040, 0, &[0; 8], false)) // bus-off
+            .unwrap();
+        kernel
+            .send(&kernel_bytes(0x8000_1234, 0x04 | 0x01, &[9; 16], true))
+            .unwrap();
+        let mut evs = Vec::new();
+        for _ in 0..4 {
+            evs.push(rx.recv().await.unwrap());
+        }
+        let BusEvent::Frame(r) = evs[0] else {
+            panic!("{evs:?}")
+        };
+        assert_eq!(r.frame, Frame::standard(0x123, &[1, 2]).unwrap());
+        assert!(r.t_ns > 0);
+        assert!(
+            matches!(evs[1], BusEvent::Error(e) if e.classes == err_class::BUSOFF),
+            "{evs:?}"
+        );
+        assert_eq!(evs[2], BusEvent::State(BusState::BusOff));
+        let BusEvent::Frame(r) = evs[3] else {
+            panic!("{evs:?}")
+        };
+        assert_eq!(
+            r.frame,
+            Frame::fd(0x1234, true, &[9; 16], true, false).unwrap()
+        );
+        let s = rx.stats();
+        assert_eq!(
+            (s.received, s.error_frames, s.rx_malformed, s.rx_dropped),
+            (2, 1, 1, 0),
+            "{s:?}"
+        );
+        assert_eq!(rx.state(), BusState::BusOff);
+    }
 
     #[test]
     fn missing_interface_is_named_in_the_error() {
