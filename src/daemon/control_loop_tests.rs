@@ -23,13 +23,20 @@ struct Rig {
 }
 
 fn rig() -> Rig {
+    rig_with(&[])
+}
+
+/// The shipped config with `env` as extra `IMCD_...` overrides.
+fn rig_with(env: &[(&str, &str)]) -> Rig {
     let root = env!("CARGO_MANIFEST_DIR");
+    let mut vars = vec![(
+        "IMCD_BUS__DBC_PATH".to_string(),
+        format!("{root}/dbc/imcd.dbc"),
+    )];
+    vars.extend(env.iter().map(|(k, v)| (k.to_string(), v.to_string())));
     let cfg = load_from(
         Path::new(&format!("{root}/systemd/imcd.toml")),
-        [(
-            "IMCD_BUS__DBC_PATH".to_string(),
-            format!("{root}/dbc/imcd.dbc"),
-        )],
+        vars,
         &Overrides::default(),
     )
     .expect("shipped config");
@@ -231,4 +238,25 @@ fn a_status_encode_failure_sends_no_frame_in_its_place() {
     );
     // One per 100 ms status period: 10 in the 100 ticks of 10 ms.
     assert_eq!(r.lp.status_encode_failures() - failures_before, 10);
+}
+
+/// The shutdown release ticks only until the envelope's command is the safe command. With a
+/// hold brake the safe command is not the all-zero command, so a loop that never engaged
+/// (already sending the safe command) must stop at once rather than tick out its bound.
+#[test]
+fn the_release_at_shutdown_stops_once_the_command_is_safe() {
+    let mut r = rig_with(&[("IMCD_SAFETY__SAFE_BRAKE_PCT", "5")]);
+    for _ in 0..50 {
+        r.step();
+    }
+    let safe = r.lp.safe_command();
+    assert_eq!(
+        (safe.throttle_pct, safe.brake_pct, safe.active),
+        (0.0, 5.0, false)
+    );
+    assert_eq!(r.lp.last_command(), safe, "Standby sends the safe command");
+    let ticks = crate::daemon::safe_stop::release(&mut r.lp, PERIOD_NS, 5, |lp, t_ns| {
+        lp.tick(t_ns, LoopHealth::OK);
+    });
+    assert_eq!(ticks, 0, "ticked although the command was already safe");
 }
