@@ -16,6 +16,7 @@ pub mod report;
 pub mod robust;
 pub mod simulate;
 pub mod spec;
+pub mod tune;
 pub mod two_dof;
 pub mod validate;
 

@@ -9,6 +9,7 @@ pub mod monitor;
 pub mod plot;
 pub mod replay;
 pub mod summary;
+pub mod tune_plot;
 pub mod trace;
 
 pub use trace::{CsvWriter, Trace, TraceError};

@@ -15,9 +15,20 @@ pub struct PlotError {
     what: String,
 }
 
+impl PlotError {
+    /// A plot of `path` that failed for `what`.
+    pub fn new(path: &Path, what: String) -> PlotError {
+        PlotError {
+            path: path.display().to_string(),
+            what,
+        }
+    }
+}
+
 static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
-fn register_font() {
+/// Makes the compiled-in font the plots' sans-serif.
+pub(crate) fn register_font() {
     // Registering twice is harmless; the font is compiled in so plots need no system fonts.
     let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
 }

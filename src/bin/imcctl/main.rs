@@ -17,6 +17,7 @@ mod replay;
 mod robust;
 mod sim;
 mod summary;
+mod tune;
 
 #[derive(Parser)]
 #[command(
@@ -38,6 +39,22 @@ enum Command {
     /// Sweep the design over an uncertainty set of the plant (gain, the lightly damped pair's
     /// frequency and damping, delay): stability, margins, load IAE, recovery, noise per corner.
     Robust(robust::Args),
+    /// Search lambda, lambda_d, the Q_D order and the cancel choice for the designs meeting
+    /// noise and margin limits; print the Pareto front of noise gain against load IAE and
+    /// the objective's pick.
+    ///
+    /// The grid: lambda and lambda_d each take --grid-points values (default 9) log-spaced
+    /// over --lambda-min..--lambda-max (default 0.25..4 s, a step of sqrt 2), rounded to 3
+    /// significant digits; Q_D orders --qd-orders (default 1..5; an order below Q_D's
+    /// numerator degree is skipped as not designable); cancel all and slowest; a design flag
+    /// (--lambda, --lambda-d, --qd-order, --cancel) fixes its axis. Default: 9 x 9 x 5 x 2 = 810
+    /// tunings. Then one refinement pass (unless --no-refine): the 8 neighbours at half the
+    /// grid step in log lambda and log lambda_d of every grid front point. Each is judged as
+    /// `imcctl design` judges it (stability as the daemon runs it, nominal margins, the thesis
+    /// scenario's IAE after the load); --robust also needs stability at every point of
+    /// `imcctl robust`'s default set. Exit 2 when no design meets the constraints.
+    #[command(verbatim_doc_comment)]
+    Tune(tune::Args),
     /// The thesis's Fig 4.2 in one command: the design as 1-DOF and 2-DOF, simulated and plotted.
     Fig42(fig42::Args),
     /// Plot trace CSVs (y and r over time, u below) as a PNG.
@@ -77,6 +94,7 @@ fn main() {
         Command::Design(a) => design::run(a),
         Command::Sim(a) => sim::run(a),
         Command::Robust(a) => robust::run(a),
+        Command::Tune(a) => tune::run(a),
         Command::Plot(a) => plot::run(a),
         Command::Fig42(a) => fig42::run(a),
         Command::Replay(a) => replay::run(a),
