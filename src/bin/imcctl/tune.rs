@@ -189,6 +189,9 @@ fn print_table(r: &TuneReport) {
         r.objective,
         r.objective_rule
     );
+    if r.front.is_empty() {
+        return;
+    }
     println!(
         "  {:>7} {:>8} {:>4} {:>7} {:>7} {:>7} {:>9} {:>9} {:>7} {:>7} {:>7}",
         "lambda",
