@@ -27,7 +27,12 @@ const SMALL: &[&str] = &[
 ];
 
 fn tune_json(extra: &[&str]) -> (Value, Output) {
-    let args: Vec<&str> = SMALL.iter().chain(extra).chain(&["--json"]).copied().collect();
+    let args: Vec<&str> = SMALL
+        .iter()
+        .chain(extra)
+        .chain(&["--json"])
+        .copied()
+        .collect();
     let out = imcctl(&args);
     assert_eq!(
         out.status.code(),
@@ -67,7 +72,10 @@ fn the_same_run_prints_the_same_output_twice() {
     assert_eq!(c.status.code(), Some(0));
     assert_eq!(c.stdout, d.stdout);
     let text = String::from_utf8_lossy(&c.stdout);
-    assert!(text.contains("pick (load-iae): --structure 2dof --lambda"), "{text}");
+    assert!(
+        text.contains("pick (load-iae): --structure 2dof --lambda"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -217,12 +225,21 @@ fn constraints_nobody_meets_give_one_line_and_exit_2() {
 fn bad_flags_give_one_line_and_exit_2() {
     for (args, what) in [
         (&["tune", "--objective", "fastest"][..], "fastest"),
-        (&["tune", "--max-noise-amplification", "nan"], "noise amplification"),
-        (&["tune", "--max-noise-amplification", "-3"], "noise amplification"),
+        (
+            &["tune", "--max-noise-amplification", "nan"],
+            "noise amplification",
+        ),
+        (
+            &["tune", "--max-noise-amplification", "-3"],
+            "noise amplification",
+        ),
         (&["tune", "--min-phase-margin", "200"], "phase margin"),
         (&["tune", "--min-gain-margin-db", "-1"], "gain margin"),
         (&["tune", "--grid-points", "0"], "grid points"),
-        (&["tune", "--lambda-min", "3", "--lambda-max", "1"], "lambda range"),
+        (
+            &["tune", "--lambda-min", "3", "--lambda-max", "1"],
+            "lambda range",
+        ),
         (&["tune", "--qd-orders", "2 x"], "--qd-orders"),
         (&["tune", "--qd-orders", "0"], "Q_D orders"),
         (&["tune", "--plant-num", "1"], "--plant-den"),

@@ -350,29 +350,29 @@ fn judge(
     if !report.stable {
         return Ok((Verdict::Unstable, None));
     }
-    if !(design.noise_amplification <= c.max_noise_amplification) {
+    // NaN is too noisy.
+    if design.noise_amplification.is_nan() || design.noise_amplification > c.max_noise_amplification
+    {
         return Ok((Verdict::TooNoisy, None));
     }
     let m = &report.margins;
     let pm_ok = m
         .phase_margin_deg
         .is_some_and(|pm| pm >= c.min_phase_margin_deg);
-    let gm_ok = m
-        .gain_margin_db
-        .is_none_or(|gm| gm >= c.min_gain_margin_db);
+    let gm_ok = m.gain_margin_db.is_none_or(|gm| gm >= c.min_gain_margin_db);
     if !(pm_ok && gm_ok) {
         return Ok((Verdict::ShortOfMargin, None));
     }
-    let figs = simulate_each(&design, &Scenario::default(), |_| {
-        Ok::<(), DesignError>(())
-    })?;
+    let figs = simulate_each(&design, &Scenario::default(), |_| Ok::<(), DesignError>(()))?;
     if figs.diverged_at_s.is_some() || !figs.iae_after_disturbance.is_finite() {
         return Ok((Verdict::Unstable, None));
     }
     let point = Point {
         lambda_s,
         lambda_d_s,
-        qd_order: (spec.structure == Structure::TwoDof).then_some(qd_order).flatten(),
+        qd_order: (spec.structure == Structure::TwoDof)
+            .then_some(qd_order)
+            .flatten(),
         cancel,
         noise_amplification: design.noise_amplification,
         noise_gain_peak: design.noise_gain_peak,
@@ -521,7 +521,13 @@ pub fn tune(
         for &n in &orders {
             for &l in &lambda_axis {
                 for &ld in &lambda_d_axis {
-                    run((l, ld, n, cancel), false, &mut pts, &mut designs, &mut counts)?;
+                    run(
+                        (l, ld, n, cancel),
+                        false,
+                        &mut pts,
+                        &mut designs,
+                        &mut counts,
+                    )?;
                 }
             }
         }
@@ -608,14 +614,14 @@ pub fn pick(front: &[Point], o: Objective) -> Option<usize> {
     };
     match o {
         Objective::LoadIae => by(&|p| (p.iae_after_load, p.noise_gain_peak)),
-        Objective::Recovery => by(&|p| {
-            (
-                p.recovery_time_s.unwrap_or(f64::INFINITY),
-                p.iae_after_load,
-            )
-        }),
+        Objective::Recovery => {
+            by(&|p| (p.recovery_time_s.unwrap_or(f64::INFINITY), p.iae_after_load))
+        }
         Objective::Weighted => {
-            let iae_min = front.iter().map(|p| p.iae_after_load).fold(f64::INFINITY, f64::min);
+            let iae_min = front
+                .iter()
+                .map(|p| p.iae_after_load)
+                .fold(f64::INFINITY, f64::min);
             let n_min = front
                 .iter()
                 .map(|p| p.noise_gain_peak)

@@ -9,7 +9,7 @@ pub mod monitor;
 pub mod plot;
 pub mod replay;
 pub mod summary;
-pub mod tune_plot;
 pub mod trace;
+pub mod tune_plot;
 
 pub use trace::{CsvWriter, Trace, TraceError};

@@ -222,7 +222,11 @@ fn print_table(r: &TuneReport) {
                 "-".into()
             },
             p.qd_order.map_or("-".into(), |n| n.to_string()),
-            if two { p.cancel.to_string() } else { "-".into() },
+            if two {
+                p.cancel.to_string()
+            } else {
+                "-".into()
+            },
             p.noise_gain_peak,
             p.noise_amplification,
             p.iae_after_load,
