@@ -90,6 +90,16 @@ fn every_front_point_meets_the_constraints_as_imcctl_design_recomputes_it() {
         f(&c["min_gain_margin_db"]),
     );
     assert_eq!((max_noise, min_pm, min_gm), (20.0, 45.0, 6.0));
+    // Every printed point meets the constraints by its own figures...
+    for p in front {
+        assert!(f(&p["noise_amplification"]) <= max_noise, "{p}");
+        assert!(f(&p["phase_margin_deg"]) >= min_pm, "{p}");
+        assert!(
+            p["gain_margin_db"].as_f64().is_none_or(|gm| gm >= min_gm),
+            "{p}"
+        );
+    }
+    // ...and by `imcctl design`'s, recomputed for the two ends and the pick.
     let pick = r["pick"].as_u64().unwrap() as usize;
     let mut check: Vec<usize> = vec![0, pick, front.len() - 1];
     check.dedup();
