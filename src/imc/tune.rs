@@ -413,38 +413,21 @@ pub fn pareto_front(pts: &[Point]) -> Vec<usize> {
     idx
 }
 
-/// The front of the points that are stable over `set`, sweeping lazily: the front of what is
-/// left is computed, its unswept points are swept, the unstable ones dropped, until every
-/// front point has passed. A point off that front is dominated by a (robust) front point, so
-/// its own verdict cannot change the front. `swept` caches verdicts by tuning.
-fn robust_front(
+/// The front of the points that pass `check` (Some: the worst spectral radius over the set;
+/// None: unstable somewhere), checking lazily: the front of what is left is computed, its
+/// unchecked points are checked, the failing ones dropped, until every front point has passed.
+/// A point off that front is beaten by a passing front point (dominance is transitive), so its
+/// own verdict cannot change the front. `check` caches its verdicts itself.
+fn lazy_front<T>(
     pts: &mut Vec<Point>,
-    designs: &mut Vec<Design>,
-    set: &UncertaintySet,
-    swept: &mut std::collections::HashMap<Key, Option<f64>>,
-    counts: &mut Counts,
+    designs: &mut Vec<T>,
+    mut check: impl FnMut(&Point, &T) -> Result<Option<f64>, DesignError>,
 ) -> Result<(), DesignError> {
     loop {
         let front = pareto_front(pts);
         let mut dropped = Vec::new();
         for &i in &front {
-            let key = pts[i].key();
-            let verdict = match swept.get(&key) {
-                Some(v) => *v,
-                None => {
-                    let r = robust::sweep(&designs[i], set)?;
-                    counts.robust_swept += 1;
-                    let v = r
-                        .all_stable
-                        .then_some(r.worst.spectral_radius.value.unwrap_or(f64::NAN));
-                    if v.is_none() {
-                        counts.robust_unstable += 1;
-                    }
-                    swept.insert(key, v);
-                    v
-                }
-            };
-            match verdict {
+            match check(&pts[i], &designs[i])? {
                 Some(rho) => pts[i].robust_spectral_radius = Some(rho),
                 None => dropped.push(i),
             }
@@ -458,6 +441,31 @@ fn robust_front(
             designs.remove(i);
         }
     }
+}
+
+/// [`lazy_front`] with the sweep over `set` as the check, cached by tuning in `swept`.
+fn robust_front(
+    pts: &mut Vec<Point>,
+    designs: &mut Vec<Design>,
+    set: &UncertaintySet,
+    swept: &mut std::collections::HashMap<Key, Option<f64>>,
+    counts: &mut Counts,
+) -> Result<(), DesignError> {
+    lazy_front(pts, designs, |p, d| {
+        if let Some(v) = swept.get(&p.key()) {
+            return Ok(*v);
+        }
+        let r = robust::sweep(d, set)?;
+        counts.robust_swept += 1;
+        let v = r
+            .all_stable
+            .then_some(r.worst.spectral_radius.value.unwrap_or(f64::NAN));
+        if v.is_none() {
+            counts.robust_unstable += 1;
+        }
+        swept.insert(p.key(), v);
+        Ok(v)
+    })
 }
 
 /// Runs the search (see the module doc) with the plant, model, structure and rate of `base`.
@@ -682,6 +690,96 @@ mod tests {
         // J = 4 + 1 = 5, 2 + 2 = 4, 1 + 4 = 5.
         assert_eq!(pick(&front, Objective::Weighted), Some(1));
         assert_eq!(pick(&[], Objective::LoadIae), None);
+    }
+
+    #[test]
+    fn the_lazy_robust_front_is_the_front_of_every_robust_point() {
+        // A set with a long delay, so that some nominally feasible front points fail it.
+        let set = UncertaintySet {
+            delay_samples: 40,
+            ..UncertaintySet::default()
+        };
+        let base = crate::imc::Preset::Recommended.spec();
+        let grid = Grid {
+            range_s: (0.5, 2.0),
+            points: 3,
+            qd_orders: vec![2],
+            refine: false,
+            fixed_cancel: Some(Cancel::Slowest),
+            ..Grid::default()
+        };
+        let nominal = Constraints {
+            max_noise_amplification: 20.0,
+            min_phase_margin_deg: 30.0,
+            min_gain_margin_db: 3.0,
+            robust: None,
+        };
+        let robust = Constraints {
+            robust: Some(set.clone()),
+            ..nominal.clone()
+        };
+        let all = tune(&base, &nominal, &grid, Objective::LoadIae).unwrap();
+        let lazy = tune(&base, &robust, &grid, Objective::LoadIae).unwrap();
+        let stable: Vec<Point> = all
+            .feasible
+            .iter()
+            .filter(|p| {
+                let d = Design::new(&DesignSpec {
+                    lambda: p.lambda_s,
+                    lambda_d: p.lambda_d_s,
+                    qd_order: p.qd_order,
+                    cancel: p.cancel,
+                    ..base.clone()
+                })
+                .unwrap();
+                robust::sweep(&d, &set).unwrap().all_stable
+            })
+            .cloned()
+            .collect();
+        assert!(
+            lazy.counts.robust_unstable > 0 && stable.len() < all.feasible.len(),
+            "the set must bite: {:?}",
+            lazy.counts
+        );
+        assert!(
+            lazy.counts.robust_swept < all.feasible.len(),
+            "{:?}",
+            lazy.counts
+        );
+        let want: Vec<(f64, f64)> = pareto_front(&stable)
+            .into_iter()
+            .map(|i| (stable[i].lambda_s, stable[i].lambda_d_s))
+            .collect();
+        let got: Vec<(f64, f64)> = lazy
+            .front
+            .iter()
+            .map(|p| (p.lambda_s, p.lambda_d_s))
+            .collect();
+        assert!(!want.is_empty());
+        assert_eq!(got, want);
+    }
+
+    #[test]
+    fn the_lazy_front_finds_points_that_only_a_failed_front_point_hid() {
+        // (1, 1) beats (2, 2), which beats (3, 3); (1, 1) and (2, 2) fail: (3, 3) is the
+        // front, found only on the third round. (0.5, 9) passes and stays throughout.
+        let mut pts = vec![pt(3.0, 3.0), pt(2.0, 2.0), pt(1.0, 1.0), pt(0.5, 9.0)];
+        let mut tags = vec![3, 2, 1, 0];
+        let mut checked = Vec::new();
+        lazy_front(&mut pts, &mut tags, |_, &t| {
+            checked.push(t);
+            Ok((t == 3 || t == 0).then_some(0.5))
+        })
+        .unwrap();
+        assert_eq!(tags, vec![3, 0]);
+        let front: Vec<(f64, f64)> = pareto_front(&pts)
+            .into_iter()
+            .map(|i| (pts[i].noise_gain_peak, pts[i].iae_after_load))
+            .collect();
+        assert_eq!(front, vec![(0.5, 9.0), (3.0, 3.0)]);
+        assert!(pts.iter().all(|p| p.robust_spectral_radius == Some(0.5)));
+        // Each round checks the front of what is left (the caller caches repeats).
+        assert_eq!(checked, vec![0, 1, 0, 2, 0, 3]);
     }
 
     #[test]
