@@ -1,4 +1,4 @@
-//! The design flags shared by `imcctl design`, `imcctl sim` and `imcctl robust`.
+//! The design flags shared by `imcctl design`, `imcctl sim`, `imcctl robust` and `imcctl tune`.
 
 use std::path::PathBuf;
 
