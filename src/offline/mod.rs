@@ -10,5 +10,6 @@ pub mod plot;
 pub mod replay;
 pub mod summary;
 pub mod trace;
+pub mod tune_plot;
 
 pub use trace::{CsvWriter, Trace, TraceError};
