@@ -14,6 +14,7 @@ pub mod noise;
 pub mod one_dof;
 pub mod report;
 pub mod robust;
+pub mod setpoint;
 pub mod simulate;
 pub mod spec;
 pub mod two_dof;
