@@ -149,6 +149,9 @@ fn engage_and_track(which: &str, tol_mps: f64) {
             duration_s,
             setpoint: 1.0,
             disturbance: DisturbanceKind::None,
+            // The loop's reference is shaped as configured; the simulation shapes it alike.
+            setpoint_shaping: (b.cfg.setpoint.profile == imcd::imc::setpoint::Profile::Shaped)
+                .then_some(b.cfg.setpoint),
             ..Scenario::default()
         },
     )

@@ -8,7 +8,11 @@
 //! 2. While Active, the running structure's controller computes a command in deviation form
 //!    around the engagement point (speed y0, effort u0) toward the set speed the envelope
 //!    accepted (as of the previous tick: a set-speed change takes effect one period later);
-//!    otherwise it is not stepped. The
+//!    otherwise it is not stepped. With `[setpoint] profile = "shaped"` the controller's
+//!    reference is not the set speed itself but [`Shaper`]'s acceleration- and jerk-limited
+//!    trajectory toward it: from rest at the measured speed on engage, reshaped from its current
+//!    state on a set-speed change (so the envelope's rate limits are not what shapes the
+//!    command); with `"step"` it is the set speed. The
 //!    cruise frame's SET_SPEED itself is never the target: a refused set speed, or one shown
 //!    with REQUEST = none, must not move the vehicle. A fresh engage request from outside
 //!    Active first chooses the structure ([`super::structures`]): one with no valid design is
@@ -31,6 +35,8 @@ use std::time::Duration;
 
 use crate::can::{Dbc, EncodeError, Frame, MessageCodec, Received};
 use crate::safety::{BusHealth, Command, Envelope, FaultBits, Inputs, Output, State};
+
+use crate::imc::setpoint::{Profile, Shaper};
 
 use super::actuator::{ActuatorMap, RequestMap};
 use super::bus_inputs::{BusInputs, FrameRole, InputSetup, InputSetupError, Snapshot};
@@ -121,6 +127,8 @@ pub struct LoopSetup {
     pub envelope: crate::safety::EnvelopeConfig,
     /// IMCD_STATUS period, ns.
     pub status_period_ns: u64,
+    /// `[setpoint]`: a set-speed change reaches the controller shaped, or as a step.
+    pub setpoint: crate::imc::setpoint::SetpointConfig,
 }
 
 /// An encoder for one transmitted message: its codec, value slots and alive counter.
@@ -197,6 +205,8 @@ pub struct ControlLoop {
     status_lateness_us: f64,
     /// The set speed the envelope accepted, as of the last tick, m/s (None when not Active).
     set_speed_mps: Option<f64>,
+    /// The reference shaper (None: `profile = "step"`, the set speed is the reference).
+    shaper: Option<Shaper>,
     /// Engagement point: speed y0 (m/s) and effort u0 (plant units).
     y0: f64,
     u0: f64,
@@ -283,6 +293,8 @@ impl ControlLoop {
             status_faults: FaultBits::EMPTY,
             status_lateness_us: 0.0,
             set_speed_mps: None,
+            shaper: (setup.setpoint.profile == Profile::Shaped)
+                .then(|| Shaper::new(setup.setpoint, setup.envelope.period_s, 0.0)),
             y0: 0.0,
             u0: 0.0,
             computed: false,
@@ -381,7 +393,13 @@ impl ControlLoop {
         self.computed = false;
         if was_active {
             let set = self.set_speed_mps.unwrap_or(f64::NAN);
-            let r = set - self.y0;
+            // Shaped: the reference moves toward the accepted set speed within the comfort
+            // limits (a change reshapes from the reference's current state).
+            let reference = match &mut self.shaper {
+                Some(s) if set.is_finite() => s.step(set),
+                _ => set,
+            };
+            let r = reference - self.y0;
             let y = snap.speed_mps - self.y0;
             if r.is_finite() && y.is_finite() {
                 requested_effort = self.u0 + self.controllers.compute(r, y);
@@ -441,6 +459,15 @@ impl ControlLoop {
         if out.engaged_now {
             self.y0 = snap.speed_mps;
             self.u0 = applied;
+            // The reference starts at rest at the measured speed, whatever the set speed.
+            if let Some(s) = &mut self.shaper {
+                let start = if snap.speed_mps.is_finite() {
+                    snap.speed_mps
+                } else {
+                    out.set_speed_mps.unwrap_or(0.0)
+                };
+                s.reset(start);
+            }
             self.controllers.engage();
         } else if self.computed && out.state == State::Active {
             self.controllers.commit(applied - self.u0);

@@ -98,6 +98,7 @@ pub fn loop_setup(cfg: &Config) -> LoopSetup {
         actuator: cfg.actuator.map(),
         envelope: envelope_config(cfg),
         status_period_ns: u64::from(cfg.telemetry.status_period_ms) * 1_000_000,
+        setpoint: cfg.setpoint,
     }
 }
 

@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use super::controller::Controller;
 use super::design::Design;
+use super::setpoint::{SetpointConfig, Shaper};
 use super::DesignError;
 use crate::lti::{c2d_zoh, Ss};
 
@@ -43,6 +44,9 @@ pub struct Scenario {
     pub u_max: Option<f64>,
     /// Transport delay between the controller and the plant, samples.
     pub delay_samples: usize,
+    /// The set-point step through the daemon's acceleration- and jerk-limited shaper
+    /// ([`super::setpoint`]) instead of as a step; None: a step (the thesis's scenario).
+    pub setpoint_shaping: Option<SetpointConfig>,
 }
 
 impl Default for Scenario {
@@ -58,6 +62,7 @@ impl Default for Scenario {
             u_min: None,
             u_max: None,
             delay_samples: 0,
+            setpoint_shaping: None,
         }
     }
 }
@@ -220,6 +225,15 @@ pub fn simulate_each<E: From<DesignError>>(
     }
     let mut delay = std::collections::VecDeque::from(vec![0.0; scenario.delay_samples]);
     let mut figs = FigureAccumulator::new(scenario, ts);
+    // As in the daemon, the shaper is stepped before each computation: sample k sees the
+    // profile at (k + 1) periods.
+    let mut shaper = match scenario.setpoint_shaping {
+        Some(cfg) => {
+            cfg.validate()?;
+            Some(Shaper::new(cfg, ts, 0.0))
+        }
+        None => None,
+    };
     let mut diverged = false;
     for k in 0..n {
         let t = k as f64 * ts;
@@ -236,7 +250,10 @@ pub fn simulate_each<E: From<DesignError>>(
             DisturbanceKind::Output => (0.0, d),
             DisturbanceKind::None => (0.0, 0.0),
         };
-        let r = scenario.setpoint;
+        let r = match &mut shaper {
+            Some(s) => s.step(scenario.setpoint),
+            None => scenario.setpoint,
+        };
         let y = plant.free_output() + d_out;
         let u_cmd = ctrl.compute(r, y);
         let u = u_cmd.clamp(

@@ -51,6 +51,7 @@ pub fn compare(
         u_min: None,
         u_max: None,
         delay_samples,
+        setpoint_shaping: None,
     };
     let (sim, _) = simulate(design, &sc)?;
     let ts = design.period_s();

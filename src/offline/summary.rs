@@ -122,6 +122,7 @@ pub fn summarise(
         u_min: None,
         u_max: None,
         delay_samples: 0,
+        setpoint_shaping: None,
     };
     let names = crate::can::contract::fault::NAMES;
     // Faults within the scenario: when the emulator ends, its frames stop and imcd rightly

@@ -6,6 +6,7 @@
 use std::path::PathBuf;
 
 use imcd::imc::simulate::{simulate_each, DisturbanceKind, Sample, Scenario, MAX_SAMPLES};
+use imcd::imc::setpoint::{Profile, SetpointConfig};
 use imcd::imc::Design;
 use imcd::offline::CsvWriter;
 
@@ -48,6 +49,19 @@ pub struct Args {
     /// Transport delay from controller to plant, samples (1 models the daemon's timer mode).
     #[arg(long = "delay-samples", default_value_t = 0)]
     delay_samples: usize,
+    /// How the set-point step reaches Q: shaped (acceleration- and jerk-limited, as the daemon
+    /// does with its default [setpoint]) or step (the thesis's scenario).
+    #[arg(long = "setpoint-profile", default_value = "step", value_parser = parse_profile)]
+    setpoint_profile: Profile,
+    /// Shaped profile: largest reference acceleration, m/s^2.
+    #[arg(long = "accel-max", default_value_t = SetpointConfig::default().accel_max_mps2)]
+    accel_max_mps2: f64,
+    /// Shaped profile: largest reference deceleration (positive), m/s^2.
+    #[arg(long = "decel-max", default_value_t = SetpointConfig::default().decel_max_mps2)]
+    decel_max_mps2: f64,
+    /// Shaped profile: largest reference jerk, m/s^3.
+    #[arg(long = "jerk-max", default_value_t = SetpointConfig::default().jerk_max_mps3)]
+    jerk_max_mps3: f64,
     /// Write the trace here as CSV.
     #[arg(long)]
     csv: Option<PathBuf>,
@@ -66,6 +80,16 @@ const SAMPLE_LIMIT_HELP: &str = concat!(
 // The help text states the library's limit: keep them together.
 const _: () = assert!(MAX_SAMPLES == 100_000_000);
 
+fn parse_profile(s: &str) -> Result<Profile, String> {
+    match s {
+        "shaped" => Ok(Profile::Shaped),
+        "step" => Ok(Profile::Step),
+        _ => Err(format!(
+            "unknown set-point profile '{s}' (expected one of: shaped step)"
+        )),
+    }
+}
+
 fn parse_disturbance(s: &str) -> Result<DisturbanceKind, String> {
     match s {
         "input" => Ok(DisturbanceKind::Input),
@@ -74,6 +98,49 @@ fn parse_disturbance(s: &str) -> Result<DisturbanceKind, String> {
         _ => Err(format!(
             "unknown disturbance '{s}' (expected one of: input output none)"
         )),
+    }
+}
+
+/// The window before the disturbance (or the end) in which the residual is measured, s.
+const RESIDUAL_WINDOW_S: f64 = 15.0;
+
+/// What `imcctl sim` adds for set-point shaping: the command's and the reference's peak rates
+/// (the envelope limits the command's rate) and the residual error once settled.
+struct SetpointFigures {
+    /// The previous sample's (u, r).
+    prev: Option<(f64, f64)>,
+    du_peak: f64,
+    dr_peak: f64,
+    residual_mps: f64,
+    window: (f64, f64),
+}
+
+impl SetpointFigures {
+    fn new(sc: &Scenario) -> Self {
+        let end = if sc.disturbance == DisturbanceKind::None {
+            sc.duration_s
+        } else {
+            sc.disturbance_time_s.min(sc.duration_s)
+        };
+        // At rest before t = 0: a step's jump at the first sample counts.
+        SetpointFigures {
+            prev: Some((0.0, 0.0)),
+            du_peak: 0.0,
+            dr_peak: 0.0,
+            residual_mps: 0.0,
+            window: (end - RESIDUAL_WINDOW_S, end),
+        }
+    }
+
+    fn push(&mut self, s: &Sample, ts: f64) {
+        if let Some((u, r)) = self.prev {
+            self.du_peak = self.du_peak.max(((s.u - u) / ts).abs());
+            self.dr_peak = self.dr_peak.max(((s.r - r) / ts).abs());
+        }
+        self.prev = Some((s.u, s.r));
+        if s.t >= self.window.0 && s.t < self.window.1 {
+            self.residual_mps = self.residual_mps.max((s.y - s.r).abs());
+        }
     }
 }
 
@@ -91,12 +158,21 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         u_min: args.u_min,
         u_max: args.u_max,
         delay_samples: args.delay_samples,
+        setpoint_shaping: (args.setpoint_profile == Profile::Shaped).then_some(SetpointConfig {
+            profile: Profile::Shaped,
+            accel_max_mps2: args.accel_max_mps2,
+            decel_max_mps2: args.decel_max_mps2,
+            jerk_max_mps3: args.jerk_max_mps3,
+        }),
     };
     let mut csv = match &args.csv {
         Some(path) => Some(CsvWriter::create(path)?),
         None => None,
     };
+    let ts = design.period_s();
+    let mut extra = SetpointFigures::new(&sc);
     let figs = simulate_each(&design, &sc, |s: &Sample| -> anyhow::Result<()> {
+        extra.push(s, ts);
         if let Some(w) = &mut csv {
             w.push(s.t, s.r, s.y, s.u, s.d)?;
         }
@@ -121,6 +197,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             spec.rate_hz,
             spec.anti_windup
         );
+        println!("set point: {} m/s, {} profile", args.setpoint, args.setpoint_profile);
         println!("IAE {:.4} m, ISE {:.4} m^2/s", figs.iae, figs.ise);
         println!(
             "set point: overshoot {:.2} %, settling (2 %) {}",
@@ -134,6 +211,16 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             figs.iae_after_disturbance
         );
         println!("command: peak |u| {:.3} plant units", figs.u_peak);
+        println!(
+            "command rate: peak |du/dt| {:.3} plant units/s; reference rate: peak |dr/dt| {:.3} m/s^2",
+            extra.du_peak, extra.dr_peak
+        );
+        println!(
+            "residual: peak |y - r| {:.5} m/s ({:.3} % of the step) over the {RESIDUAL_WINDOW_S} s before {}",
+            extra.residual_mps,
+            extra.residual_mps / sc.setpoint.abs().max(1e-12) * 100.0,
+            if sc.disturbance == DisturbanceKind::None { "the end" } else { "the disturbance" }
+        );
         if let Some(t) = figs.diverged_at_s {
             println!("DIVERGED at t = {t:.2} s: the loop is unstable with this plant");
         }

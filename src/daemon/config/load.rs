@@ -41,6 +41,7 @@ struct ConfigFile {
     control: ControlFile,
     actuator: ActuatorConfig,
     safety: crate::safety::EnvelopeConfig,
+    setpoint: crate::imc::setpoint::SetpointConfig,
     telemetry: TelemetryConfig,
 }
 
@@ -149,6 +150,7 @@ fn load_str(
         },
         actuator: file.actuator,
         safety: file.safety,
+        setpoint: file.setpoint,
         telemetry: file.telemetry,
     };
     validate::validate(&config).map_err(origin)?;

@@ -43,6 +43,9 @@ pub struct Config {
     /// them (keys, units, defaults and bounds: `safety::EnvelopeConfig`); `period_s` comes from
     /// `loop.rate_hz`.
     pub safety: crate::safety::EnvelopeConfig,
+    /// `[setpoint]`: how a set-speed change becomes the controller's reference (shaped by
+    /// acceleration and jerk limits, or a step): `imc::setpoint::SetpointConfig`.
+    pub setpoint: crate::imc::setpoint::SetpointConfig,
     /// `[telemetry]`: status frames and logs.
     pub telemetry: TelemetryConfig,
 }

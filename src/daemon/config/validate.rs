@@ -113,6 +113,16 @@ pub(super) fn validate(c: &Config) -> Result<(), ConfigError> {
         ));
     }
 
+    // The shaper's limits: positive magnitudes (a zero jerk would never reach a target).
+    let s = &c.setpoint;
+    for (key, v) in [
+        ("setpoint.accel_max_mps2", s.accel_max_mps2),
+        ("setpoint.decel_max_mps2", s.decel_max_mps2),
+    ] {
+        positive(key, v, 20.0, "m/s^2")?;
+    }
+    positive("setpoint.jerk_max_mps3", s.jerk_max_mps3, 100.0, "m/s^3")?;
+
     let t = &c.telemetry;
     int(
         "telemetry.status_period_ms",
