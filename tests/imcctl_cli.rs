@@ -417,3 +417,46 @@ fn fault_check_refuses_bad_arguments_in_one_line() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("opening /no/such.log"));
 }
+
+/// `imcctl sim`'s trace as rows of numbers.
+fn sim_rows(args: &[&str]) -> (Vec<Vec<f64>>, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("sim.csv");
+    let mut all = vec!["sim"];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&["--csv", csv.to_str().unwrap()]);
+    let out = imcctl(&all);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "{stdout}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+        .collect();
+    (rows, stdout)
+}
+
+#[test]
+fn sim_shapes_the_set_point_when_asked() {
+    let common = ["--setpoint", "5", "--disturbance", "none", "--duration", "20"];
+    let (step, _) = sim_rows(&[&common[..], &["--setpoint-profile", "step"]].concat());
+    assert_eq!(step[0][1], 5.0, "a step is at the set point at once");
+    let (shaped, stdout) = sim_rows(&[&common[..], &["--setpoint-profile", "shaped"]].concat());
+    assert!(stdout.contains("shaped profile"), "{stdout}");
+    // Default limits 2 m/s^2 and 2.5 m/s^3: the reference arrives at 5/2 + 2/2.5 = 3.3 s
+    // (sample k holds the profile at (k + 1) periods) and stays exactly on the set point.
+    let ts = 0.01;
+    let arrive = shaped.iter().position(|r| r[1] == 5.0).unwrap();
+    assert!(((arrive + 1) as f64 * ts - 3.3).abs() < 1.5 * ts, "{arrive}");
+    assert!(shaped[arrive..].iter().all(|r| r[1] == 5.0));
+    assert!(shaped[0][1] > 0.0 && shaped[0][1] < 1e-3, "starts at rest");
+    for w in shaped.windows(2) {
+        let rate = (w[1][1] - w[0][1]) / ts;
+        assert!((0.0..=2.0 + 1e-9).contains(&rate), "reference rate {rate}");
+    }
+    let out = imcctl(&["sim", "--setpoint-profile", "smooth"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("unknown set-point profile 'smooth'"), "{err}");
+}
