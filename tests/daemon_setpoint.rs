@@ -93,8 +93,7 @@ fn set_speed_change(b: &Built, step_mps: f64) -> Figures {
         };
         worst = worst.max(r_thr).max(r_brk);
         // The bus quantum of THROTTLE_PCT / BRAKE_PCT is 0.01 %.
-        if (t.cmd.throttle_pct - now.0).abs() > 0.011 || (t.cmd.brake_pct - now.1).abs() > 0.011
-        {
+        if (t.cmd.throttle_pct - now.0).abs() > 0.011 || (t.cmd.brake_pct - now.1).abs() > 0.011 {
             limited += 1;
         }
         prev = now;
@@ -149,7 +148,10 @@ fn shaped_changes_stay_inside_the_rate_limits_and_do_not_ring() {
             "{s:+} m/s: the requested rate reaches {:.2} x the envelope's limit",
             f.worst_rate_ratio
         );
-        assert_eq!(f.limited_ticks, 0, "{s:+} m/s: the envelope shaped the command");
+        assert_eq!(
+            f.limited_ticks, 0,
+            "{s:+} m/s: the envelope shaped the command"
+        );
         assert!(
             f.residual_pct < 1.0,
             "{s:+} m/s: residual oscillation {:.3} % of the step",

@@ -439,7 +439,14 @@ fn sim_rows(args: &[&str]) -> (Vec<Vec<f64>>, String) {
 
 #[test]
 fn sim_shapes_the_set_point_when_asked() {
-    let common = ["--setpoint", "5", "--disturbance", "none", "--duration", "20"];
+    let common = [
+        "--setpoint",
+        "5",
+        "--disturbance",
+        "none",
+        "--duration",
+        "20",
+    ];
     let (step, _) = sim_rows(&[&common[..], &["--setpoint-profile", "step"]].concat());
     assert_eq!(step[0][1], 5.0, "a step is at the set point at once");
     let (shaped, stdout) = sim_rows(&[&common[..], &["--setpoint-profile", "shaped"]].concat());
@@ -448,7 +455,10 @@ fn sim_shapes_the_set_point_when_asked() {
     // (sample k holds the profile at (k + 1) periods) and stays exactly on the set point.
     let ts = 0.01;
     let arrive = shaped.iter().position(|r| r[1] == 5.0).unwrap();
-    assert!(((arrive + 1) as f64 * ts - 3.3).abs() < 1.5 * ts, "{arrive}");
+    assert!(
+        ((arrive + 1) as f64 * ts - 3.3).abs() < 1.5 * ts,
+        "{arrive}"
+    );
     assert!(shaped[arrive..].iter().all(|r| r[1] == 5.0));
     assert!(shaped[0][1] > 0.0 && shaped[0][1] < 1e-3, "starts at rest");
     for w in shaped.windows(2) {

@@ -27,7 +27,10 @@ fn closed_form_time(size: f64, a: f64, j: f64) -> f64 {
 
 /// The first sample index at which the reference equals the target and stays there.
 fn arrival_index(r: &[f64], target: f64) -> usize {
-    let last_off = r.iter().rposition(|&x| x != target).expect("starts off target");
+    let last_off = r
+        .iter()
+        .rposition(|&x| x != target)
+        .expect("starts off target");
     last_off + 1
 }
 
@@ -69,15 +72,18 @@ fn large_step_takes_the_closed_form_time_and_lands_exactly() {
         let k = arrival_index(&r, target);
         // The sample at or just after the planned end is the first on the target.
         assert_eq!(k, (t_cf / TS - 1e-9).ceil() as usize, "{size}");
-        assert!(r.iter().all(|&x| x <= target), "{size}: never above the target");
+        assert!(
+            r.iter().all(|&x| x <= target),
+            "{size}: never above the target"
+        );
         assert_eq!(*r.last().unwrap(), target, "ends exactly on the target");
         assert_within_limits(&r, &c);
         // The acceleration limit is reached (a hold exists) for S > a^2/j.
-        let peak_rate = r
-            .windows(2)
-            .map(|w| (w[1] - w[0]) / TS)
-            .fold(0.0, f64::max);
-        assert!(peak_rate > 0.99 * c.accel_max_mps2 - 0.01, "{size}: {peak_rate}");
+        let peak_rate = r.windows(2).map(|w| (w[1] - w[0]) / TS).fold(0.0, f64::max);
+        assert!(
+            peak_rate > 0.99 * c.accel_max_mps2 - 0.01,
+            "{size}: {peak_rate}"
+        );
     }
 }
 
@@ -92,10 +98,7 @@ fn small_step_never_reaches_the_acceleration_limit() {
         assert!((s.plan_duration_s() - t_cf).abs() < 1e-12, "{size}");
         // The peak rate of a triangle: sqrt(S j).
         let v_peak = (size * c.jerk_max_mps3).sqrt();
-        let peak_rate = r
-            .windows(2)
-            .map(|w| (w[1] - w[0]) / TS)
-            .fold(0.0, f64::max);
+        let peak_rate = r.windows(2).map(|w| (w[1] - w[0]) / TS).fold(0.0, f64::max);
         assert!(peak_rate <= v_peak + 1e-9 && peak_rate < c.accel_max_mps2);
         assert!(r.iter().all(|&x| x <= target));
         assert_eq!(*r.last().unwrap(), target);
@@ -114,10 +117,7 @@ fn downward_step_uses_the_brake_side_limit() {
     assert!(r.iter().all(|&x| x >= 15.0), "never below the target");
     assert_eq!(*r.last().unwrap(), 15.0);
     assert_within_limits(&r, &c);
-    let peak_decel = r
-        .windows(2)
-        .map(|w| (w[0] - w[1]) / TS)
-        .fold(0.0, f64::max);
+    let peak_decel = r.windows(2).map(|w| (w[0] - w[1]) / TS).fold(0.0, f64::max);
     assert!(peak_decel > 0.99 * c.decel_max_mps2, "{peak_decel}");
 }
 

@@ -5,8 +5,8 @@
 
 use std::path::PathBuf;
 
-use imcd::imc::simulate::{simulate_each, DisturbanceKind, Sample, Scenario, MAX_SAMPLES};
 use imcd::imc::setpoint::{Profile, SetpointConfig};
+use imcd::imc::simulate::{simulate_each, DisturbanceKind, Sample, Scenario, MAX_SAMPLES};
 use imcd::imc::Design;
 use imcd::offline::CsvWriter;
 
@@ -197,7 +197,10 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             spec.rate_hz,
             spec.anti_windup
         );
-        println!("set point: {} m/s, {} profile", args.setpoint, args.setpoint_profile);
+        println!(
+            "set point: {} m/s, {} profile",
+            args.setpoint, args.setpoint_profile
+        );
         println!("IAE {:.4} m, ISE {:.4} m^2/s", figs.iae, figs.ise);
         println!(
             "set point: overshoot {:.2} %, settling (2 %) {}",
