@@ -446,7 +446,7 @@ fn stop_sends_the_safe_command_last() {
 }
 
 /// Defect 5: on stop while braking, the brake is released along the envelope's ramp (at most
-/// 1/fault_periods of it per period), not in one step, and the safe command comes last.
+/// 1/fault_periods of it, or the down-rate's step if larger, per period), not in one step, and the safe command comes last.
 #[test]
 fn stop_while_braking_ramps_the_brake_off_then_sends_the_safe_command() {
     let s = setup();
@@ -454,7 +454,7 @@ fn stop_while_braking_ramps_the_brake_off_then_sends_the_safe_command() {
     let mut sim = Sim::new(&s.dbc);
     let (stop, h) = start(s.lp, LoopOptions::from_config(&s.cfg), sim.daemon_node());
     sim.engage(15.0);
-    std::thread::sleep(Duration::from_millis(600));
+    std::thread::sleep(Duration::from_millis(1000));
     stop.store(true, Ordering::Release);
     join_within(h, Duration::from_secs(2)).expect("a clean stop");
     sim.quit();
@@ -464,8 +464,11 @@ fn stop_while_braking_ramps_the_brake_off_then_sends_the_safe_command() {
     assert!(braking > 1.0, "braking when stopped ({braking} %)");
     let tail: Vec<f64> = acts[last_active..].iter().map(|a| a.1).collect();
     let max_step = tail.windows(2).map(|w| w[0] - w[1]).fold(0.0, f64::max);
+    // The release is linear over n periods but never slower than the brake's down-rate
+    // (safety::limits::release): with the shaped set point the brake is still small 1 s in.
+    let rate_step = s.cfg.safety.brake_rate_down_pct_s / s.cfg.run_loop.rate_hz;
     assert!(
-        max_step <= braking / f64::from(n) + 0.02,
+        max_step <= (braking / f64::from(n)).max(rate_step) + 0.02,
         "brake released in steps of up to {max_step} % from {braking} % ({tail:?})"
     );
     assert!(is_safe(*acts.last().unwrap()), "{:?}", acts.last());
