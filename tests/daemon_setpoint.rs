@@ -41,6 +41,8 @@ struct Figures {
     limited_ticks: usize,
     /// Residual oscillation after settling, % of the step.
     residual_pct: f64,
+    /// Largest excursion past the set speed, % of the step (printed, not asserted).
+    overshoot_pct: f64,
 }
 
 fn pct(b: &Built, effort: f64) -> (f64, f64) {
@@ -127,6 +129,12 @@ fn set_speed_change(b: &Built, step_mps: f64) -> Figures {
         worst_rate_ratio: worst,
         limited_ticks: limited,
         residual_pct: residual / step_mps.abs() * 100.0,
+        overshoot_pct: ticks
+            .iter()
+            .map(|t| (t.speed_mps - target) * step_mps.signum())
+            .fold(0.0, f64::max)
+            / step_mps.abs()
+            * 100.0,
     }
 }
 

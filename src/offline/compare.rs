@@ -25,7 +25,8 @@ pub struct Comparison {
 /// Compares `trace` (absolute speeds) with the simulation of `design` stepping by `step_mps`
 /// at `step_at_s` (trace time) from `v_before_mps`, with the scenario's disturbance placed as
 /// far after the step as `marks` says, over `window_s` seconds after the step.
-/// `delay_samples` models the bus's transport delay.
+/// `delay_samples` models the bus's transport delay; `shaping` is the daemon's `[setpoint]`
+/// when it shaped the step (`None`: the step reached the controller as a step).
 #[allow(clippy::too_many_arguments)]
 pub fn compare(
     trace: &Trace,
@@ -36,6 +37,7 @@ pub fn compare(
     v_before_mps: f64,
     window_s: f64,
     delay_samples: usize,
+    shaping: Option<crate::imc::setpoint::SetpointConfig>,
 ) -> Result<Comparison, DesignError> {
     let (d_t, d_size, kind) =
         marks
@@ -51,7 +53,7 @@ pub fn compare(
         u_min: None,
         u_max: None,
         delay_samples,
-        setpoint_shaping: None,
+        setpoint_shaping: shaping,
     };
     let (sim, _) = simulate(design, &sc)?;
     let ts = design.period_s();

@@ -149,6 +149,7 @@ fn linear_thesis_scenario_on_vcan0_matches_the_simulation() {
         sc.v0_mps,
         sc.duration_s - marks.step_s - 0.5,
         1,
+        (cfg.setpoint.profile == imcd::imc::setpoint::Profile::Shaped).then_some(cfg.setpoint),
     )
     .unwrap();
     eprintln!("recorded vs simulated: {c:?}");
