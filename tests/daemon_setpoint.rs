@@ -45,6 +45,16 @@ struct Figures {
     overshoot_pct: f64,
 }
 
+impl Figures {
+    /// The figures as one line (`cargo test --test daemon_setpoint -- --nocapture`).
+    fn print(&self, profile: &str, step_mps: f64) {
+        eprintln!(
+            "{profile} {step_mps:+} m/s: requested rate {:.3} x the limit, {} ticks limited, residual {:.3} %, overshoot {:.3} % of the step",
+            self.worst_rate_ratio, self.limited_ticks, self.residual_pct, self.overshoot_pct
+        );
+    }
+}
+
 fn pct(b: &Built, effort: f64) -> (f64, f64) {
     let a = &b.cfg.actuator;
     if effort >= 0.0 {
@@ -150,7 +160,7 @@ fn shaped_changes_stay_inside_the_rate_limits_and_do_not_ring() {
     );
     for s in STEPS_MPS {
         let f = set_speed_change(&b, s);
-        eprintln!("shaped {s:+} m/s: {f:?}");
+        f.print("shaped", s);
         assert!(
             f.worst_rate_ratio < 1.0,
             "{s:+} m/s: the requested rate reaches {:.2} x the envelope's limit",
@@ -173,7 +183,7 @@ fn step_changes_hit_the_rate_limits() {
     let b = Built::load_with_env(SHIPPED, &[("IMCD_SETPOINT__PROFILE", "step")]);
     for s in STEPS_MPS {
         let f = set_speed_change(&b, s);
-        eprintln!("step {s:+} m/s: {f:?}");
+        f.print("step", s);
         assert!(
             f.worst_rate_ratio > 1.0 && f.limited_ticks > 0,
             "{s:+} m/s: the step profile should meet the envelope's rate limit: {f:?}"
