@@ -469,4 +469,9 @@ fn sim_shapes_the_set_point_when_asked() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("unknown set-point profile 'smooth'"), "{err}");
+    let out = imcctl(&["sim", "--setpoint-profile", "shaped", "--jerk-max", "0"]);
+    assert_eq!(out.status.code(), Some(2), "bad input");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("--jerk-max must be above 0"), "{err}");
 }

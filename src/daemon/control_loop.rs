@@ -34,9 +34,8 @@
 use std::time::Duration;
 
 use crate::can::{Dbc, EncodeError, Frame, MessageCodec, Received};
-use crate::safety::{BusHealth, Command, Envelope, FaultBits, Inputs, Output, State};
-
 use crate::imc::setpoint::{Profile, Shaper};
+use crate::safety::{BusHealth, Command, Envelope, FaultBits, Inputs, Output, State};
 
 use super::actuator::{ActuatorMap, RequestMap};
 use super::bus_inputs::{BusInputs, FrameRole, InputSetup, InputSetupError, Snapshot};

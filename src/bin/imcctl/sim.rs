@@ -10,7 +10,7 @@ use imcd::imc::simulate::{simulate_each, DisturbanceKind, Sample, Scenario, MAX_
 use imcd::imc::Design;
 use imcd::offline::CsvWriter;
 
-use super::args::DesignArgs;
+use super::args::{BadInput, DesignArgs};
 
 /// Arguments of `imcctl sim`.
 #[derive(clap::Args)]
@@ -146,6 +146,17 @@ impl SetpointFigures {
 
 /// Runs `imcctl sim`; exits 2 when the run diverged.
 pub fn run(args: Args) -> anyhow::Result<i32> {
+    for (flag, v) in [
+        ("--accel-max", args.accel_max_mps2),
+        ("--decel-max", args.decel_max_mps2),
+        ("--jerk-max", args.jerk_max_mps3),
+    ] {
+        if !(v.is_finite() && v > 0.0 && v <= 1e3) {
+            return Err(
+                BadInput(format!("{flag} must be above 0 and at most 1000, got {v}")).into(),
+            );
+        }
+    }
     let spec = args.design.spec()?;
     let design = Design::new(&spec)?;
     let sc = Scenario {
