@@ -42,7 +42,8 @@ const COLOURS: [RGBColor; 6] = [
     RGBColor(23, 190, 207),
 ];
 
-fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
+/// An axis range holding every finite value, padded by 8 % ((0, 1) when none is finite).
+pub(crate) fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in vals.filter(|v| v.is_finite()) {
         lo = lo.min(v);

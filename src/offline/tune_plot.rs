@@ -5,21 +5,8 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::plot::{register_font, PlotError};
+use super::plot::{range, register_font, PlotError};
 use crate::imc::tune::TuneReport;
-
-fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in vals.filter(|v| v.is_finite()) {
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    if !lo.is_finite() {
-        return (0.0, 1.0);
-    }
-    let pad = ((hi - lo) * 0.08).max(1e-3);
-    (lo - pad, hi + pad)
-}
 
 /// Draws the front of `report` into a PNG at `path`, `size` pixels.
 pub fn plot_front(report: &TuneReport, path: &Path, size: (u32, u32)) -> Result<(), PlotError> {
