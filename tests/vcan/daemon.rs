@@ -3,14 +3,14 @@
 //! and SIGTERM (the last frame is the safe command, exit 0). Bounds are counted in imcd's own
 //! ACTUATOR_CMD frames (one per loop period), so they hold whatever the VM's speed.
 
-use std::process::{Child, Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use imcd::can::bus::{Bus, BusEvent, BusRx};
 use imcd::can::contract::fault;
 use imcd::can::{Dbc, Frame, MessageCodec, RxFilter};
 
-use super::support::{open, run, send};
+use super::support::{imcd_on_vcan0, open, run, send, Kill};
 
 struct Peer {
     dbc: Dbc,
@@ -67,39 +67,11 @@ struct Seen {
     state: u8,
 }
 
-/// The daemon under test, killed when the test ends however it ends (a live child would keep
-/// the VM's output pipe open).
-struct Daemon(Child);
-
-impl Drop for Daemon {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// imcd on vcan0 with the shipped config, the VM allowances below, and `extra` env overrides.
-fn spawn_imcd(extra: &[(&str, &str)]) -> Daemon {
-    Daemon(
-        Command::new(env!("CARGO_BIN_EXE_imcd"))
-            .args([
-                "--config",
-                concat!(env!("CARGO_MANIFEST_DIR"), "/systemd/imcd.toml"),
-            ])
-            .env("IMCD_BUS__INTERFACE", "vcan0")
-            .env(
-                "IMCD_BUS__DBC_PATH",
-                concat!(env!("CARGO_MANIFEST_DIR"), "/dbc/imcd.dbc"),
-            )
-            .env("IMCD_LOOP__MLOCKALL", "false")
-            // The VM stalls processes for up to ~160 ms (measured): with the shipped 5 periods
-            // a stall could fault the healthy phases of the script, so staleness is judged
-            // after 30.
-            .env("IMCD_BUS__STALE_PERIODS", "30")
-            // TCG timer jitter (docs/vcan-vm.md: p99 up to 5 ms on a busy host) must not
-            // trip the loop-health fault in the middle of the script.
-            .env("IMCD_LOOP__OVERRUN_LIMIT", "50")
-            .env("IMCD_TELEMETRY__LOG_FORMAT", "plain")
+/// imcd on vcan0 with the shipped config, the VM allowances, and `extra` env overrides; killed
+/// when the test ends however it ends (a live child would keep the VM's output pipe open).
+fn spawn_imcd(extra: &[(&str, &str)]) -> Kill {
+    Kill(
+        imcd_on_vcan0(env!("CARGO_BIN_EXE_imcd"))
             .stdout(Stdio::null())
             .stderr(Stdio::inherit())
             .envs(extra.iter().copied())

@@ -9,7 +9,7 @@
 //! snapshots until one shows every consumed message valid in the active state, within 60 s,
 //! and fails with all snapshots printed otherwise.
 
-use super::support::{release, Kill};
+use super::support::{imcd_on_vcan0, release, Kill};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -43,14 +43,7 @@ fn monitor_once_shows_imcd_state_and_valid_inputs_on_vcan0() {
     )
     .unwrap();
     let _imcd = Kill(
-        Command::new(release("imcd"))
-            .args(["--config", &format!("{ROOT}/systemd/imcd.toml")])
-            .env("IMCD_BUS__INTERFACE", "vcan0")
-            .env("IMCD_BUS__DBC_PATH", format!("{ROOT}/dbc/imcd.dbc"))
-            .env("IMCD_LOOP__MLOCKALL", "false")
-            .env("IMCD_LOOP__OVERRUN_LIMIT", "50")
-            .env("IMCD_BUS__STALE_PERIODS", "30")
-            .env("IMCD_TELEMETRY__LOG_FORMAT", "plain")
+        imcd_on_vcan0(release("imcd"))
             .stdout(Stdio::null())
             .spawn()
             .expect("spawn imcd"),

@@ -6,14 +6,14 @@
 //! peer's 10 ms periods, so the bounds hold whatever the VM's speed.
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use imcd::can::bus::{Bus, BusEvent, BusRx, BusTx, FrameId};
 use imcd::can::contract::{active_structure, fault, state};
 use imcd::can::{Dbc, Frame, MessageCodec, RxFilter};
 
-use super::support::{open, run, send, Kill};
+use super::support::{imcd_on_vcan0, open, run, send, Kill};
 
 /// The shipped `[control]` turned into the thesis's 1-DOF design, whose 2-DOF twin is unstable
 /// with the full plant (as in tests/daemon_structure.rs).
@@ -26,24 +26,10 @@ const TWO_DOF_UNSTABLE: [(&str, &str); 6] = [
     ("IMCD_CONTROL__CANCEL", "all"),
 ];
 
-/// imcd on vcan0 with the shipped config, the VM allowances of tests/vcan/daemon.rs, `extra`
-/// overrides, and its log in `log`.
+/// imcd on vcan0 ([`imcd_on_vcan0`]) with `extra` overrides, and its log in `log`.
 fn spawn_imcd(extra: &[(&str, &str)], log: &Path) -> Kill {
     Kill(
-        Command::new(env!("CARGO_BIN_EXE_imcd"))
-            .args([
-                "--config",
-                concat!(env!("CARGO_MANIFEST_DIR"), "/systemd/imcd.toml"),
-            ])
-            .env("IMCD_BUS__INTERFACE", "vcan0")
-            .env(
-                "IMCD_BUS__DBC_PATH",
-                concat!(env!("CARGO_MANIFEST_DIR"), "/dbc/imcd.dbc"),
-            )
-            .env("IMCD_LOOP__MLOCKALL", "false")
-            .env("IMCD_BUS__STALE_PERIODS", "30")
-            .env("IMCD_LOOP__OVERRUN_LIMIT", "50")
-            .env("IMCD_TELEMETRY__LOG_FORMAT", "plain")
+        imcd_on_vcan0(env!("CARGO_BIN_EXE_imcd"))
             .envs(extra.iter().copied())
             .stdout(Stdio::null())
             .stderr(std::fs::File::create(log).expect("log file"))

@@ -220,3 +220,23 @@ pub fn release(name: &str) -> std::path::PathBuf {
     );
     p
 }
+
+/// imcd on vcan0 with the shipped config and DBC, run by `program` (the debug binary of this
+/// test build, or [`release`]), with the VM allowances every vcan test needs. Callers add their
+/// own overrides and stdio, then spawn.
+pub fn imcd_on_vcan0(program: impl AsRef<std::ffi::OsStr>) -> std::process::Command {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let mut c = std::process::Command::new(program);
+    c.args(["--config", &format!("{root}/systemd/imcd.toml")])
+        .env("IMCD_BUS__INTERFACE", "vcan0")
+        .env("IMCD_BUS__DBC_PATH", format!("{root}/dbc/imcd.dbc"))
+        .env("IMCD_LOOP__MLOCKALL", "false")
+        // The VM stalls processes for up to ~160 ms (measured): with the shipped 5 periods a
+        // stall could fault the healthy phases of a script, so staleness is judged after 30.
+        .env("IMCD_BUS__STALE_PERIODS", "30")
+        // TCG timer jitter (docs/vcan-vm.md: p99 up to 5 ms on a busy host) must not trip the
+        // loop-health fault in the middle of a script.
+        .env("IMCD_LOOP__OVERRUN_LIMIT", "50")
+        .env("IMCD_TELEMETRY__LOG_FORMAT", "plain");
+    c
+}
