@@ -266,25 +266,14 @@ mod tests {
 
     /// 1-DOF IMC of G = G_m = 1/(tau s + 1) at 1 kHz with the given anti-windup.
     fn first_order(tau: f64, lambda: f64, anti_windup: AntiWindup) -> Design {
-        let g = Tf::from_descending(&[1.0], &[tau, 1.0]).unwrap();
-        let q = crate::imc::one_dof::design_q(&g, lambda).unwrap();
-        Design {
-            spec: DesignSpec {
-                structure: Structure::OneDof,
-                lambda,
-                rate_hz: 1000.0,
-                anti_windup,
-                ..Preset::Thesis1dof.spec()
-            },
-            plant: g.clone(),
-            model: g,
-            q: q.q,
-            filter_order: 1,
-            g_plus: q.g_plus,
-            qd: None,
-            noise_amplification: 1.0,
-            noise_gain_peak: 1.0,
-        }
+        let spec = DesignSpec {
+            structure: Structure::OneDof,
+            lambda,
+            rate_hz: 1000.0,
+            anti_windup,
+            ..Preset::Thesis1dof.spec()
+        };
+        crate::imc::one_dof::first_order_design(1.0, tau, spec)
     }
 
     #[test]

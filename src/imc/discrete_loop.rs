@@ -253,30 +253,18 @@ pub fn check(design: &Design) -> Result<DiscreteCheck, DesignError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::imc::one_dof::design_q;
     use crate::imc::simulate::{simulate, DisturbanceKind, Scenario};
     use crate::imc::spec::{DesignSpec, Preset, Structure};
 
     /// 1-DOF IMC of G = G_m = K/(tau s + 1) at `rate_hz`.
     fn first_order(k: f64, tau: f64, lambda: f64, rate_hz: f64) -> Design {
-        let g = Tf::from_descending(&[k], &[tau, 1.0]).unwrap();
-        let q = design_q(&g, lambda).unwrap();
-        Design {
-            spec: DesignSpec {
-                structure: Structure::OneDof,
-                lambda,
-                rate_hz,
-                ..Preset::Thesis1dof.spec()
-            },
-            plant: g.clone(),
-            model: g,
-            q: q.q,
-            filter_order: 1,
-            g_plus: q.g_plus,
-            qd: None,
-            noise_amplification: 1.0,
-            noise_gain_peak: 1.0,
-        }
+        let spec = DesignSpec {
+            structure: Structure::OneDof,
+            lambda,
+            rate_hz,
+            ..Preset::Thesis1dof.spec()
+        };
+        crate::imc::one_dof::first_order_design(k, tau, spec)
     }
 
     /// The closed-form characteristic polynomial of that loop. With a = exp(-T/tau) (ZOH

@@ -43,6 +43,26 @@ pub fn design_q(model: &Tf, lambda_s: f64) -> Result<SetpointController, DesignE
     })
 }
 
+/// For tests: the 1-DOF IMC design of G = G_m = K/(tau s + 1) under `spec` (its `lambda`),
+/// the loop whose figures have closed forms (Q = (tau s + 1)/(K (lambda s + 1)), L =
+/// 1/(lambda s)).
+#[cfg(test)]
+pub(crate) fn first_order_design(k: f64, tau: f64, spec: super::DesignSpec) -> super::Design {
+    let g = Tf::from_descending(&[k], &[tau, 1.0]).unwrap();
+    let q = design_q(&g, spec.lambda).unwrap();
+    super::Design {
+        spec,
+        plant: g.clone(),
+        model: g,
+        q: q.q,
+        filter_order: 1,
+        g_plus: q.g_plus,
+        qd: None,
+        noise_amplification: 1.0,
+        noise_gain_peak: 1.0,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

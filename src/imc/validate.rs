@@ -384,19 +384,14 @@ mod tests {
         // Nominal 1-DOF with a first-order model G = 1/(s+1), lambda = 1: C = Q/(1 - G Q) =
         // (s+1)/(lambda s), L = C G = 1/(lambda s): phase margin 90 deg at w = 1/lambda, no
         // phase crossover.
-        let g = crate::lti::Tf::from_descending(&[1.0], &[1.0, 1.0]).unwrap();
-        let q = crate::imc::one_dof::design_q(&g, 1.0).unwrap();
-        let d = Design {
-            spec: Preset::Thesis1dof.spec(),
-            plant: g.clone(),
-            model: g.clone(),
-            q: q.q,
-            filter_order: 1,
-            g_plus: q.g_plus,
-            qd: None,
-            noise_amplification: 1.0,
-            noise_gain_peak: 1.0,
-        };
+        let d = crate::imc::one_dof::first_order_design(
+            1.0,
+            1.0,
+            DesignSpec {
+                lambda: 1.0,
+                ..Preset::Thesis1dof.spec()
+            },
+        );
         let m = margins(&d);
         assert!((m.phase_margin_deg.unwrap() - 90.0).abs() < 1e-6);
         assert!((m.gain_crossover_rad_s.unwrap() - 1.0).abs() < 1e-6);
