@@ -45,6 +45,29 @@ fn a_preset_fills_the_keys_left_out_and_the_loop_rate_sets_the_sample_rate() {
 }
 
 #[test]
+fn a_q_d_order_left_to_the_design_survives_printing_and_loading_again() {
+    // thesis-1dof leaves qd_order to the design (numerator degree + 2); the default preset,
+    // recommended, fixes it at 4. The printed config says "auto", or loading it again would
+    // take 4 from the default preset.
+    let c = load("[control]\npreset = \"thesis-1dof\"\n", &[]).unwrap();
+    assert_eq!(c.control.design.qd_order, None);
+    assert_ne!(Preset::Recommended.spec().qd_order, None);
+    let printed = c.to_toml();
+    assert!(printed.contains("qd_order = \"auto\""), "{printed}");
+    assert_eq!(load(&printed, &[]).unwrap(), c);
+    let c = load("[control]\nqd_order = \"auto\"\n", &[]).unwrap();
+    assert_eq!(c.control.design.qd_order, None);
+    let c = load("[control]\nqd_order = 3\n", &[]).unwrap();
+    assert_eq!(c.control.design.qd_order, Some(3));
+    let e = load("[control]\nqd_order = \"six\"\n", &[]).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("'six': expected a whole number or \"auto\""),
+        "{e}"
+    );
+}
+
+#[test]
 fn environment_overrides_the_file_and_unrelated_variables_are_ignored() {
     let c = load(
         "[bus]\ninterface = \"can0\"\n[loop]\nrate_hz = 100.0\n",

@@ -169,9 +169,19 @@ fn the_discrete_verdict_agrees_with_imcctl_sim() {
 
 #[test]
 fn noise_above_the_thesis_limit_is_refused_unless_allowed() {
-    // Recommended with lambda_d = 0.2 s: stable as it runs, noise amplification 38.6 > 20.
+    // Full model, 2-DOF, cancel slowest, lambda = 1.5 s, lambda_d = 0.2 s: stable as it runs,
+    // noise amplification 38.6 > 20.
+    const NOISY: &str = "lambda = 1.5\ncancel = \"slowest\"\nqd_order = \"auto\"\nlambda_d = 0.2";
+    const NOISY_FLAGS: [&str; 6] = [
+        "--lambda",
+        "1.5",
+        "--cancel",
+        "slowest",
+        "--lambda-d",
+        "0.2",
+    ];
     let dir = tempfile::tempdir().unwrap();
-    let cfg = config(dir.path(), "noisy.toml", "lambda_d = 0.2");
+    let cfg = config(dir.path(), "noisy.toml", NOISY);
     let out = imcd(&cfg, &["--check-config"]);
     assert_eq!(out.status.code(), Some(78), "{}", text(&out.stderr));
     let line = one_line(&out.stderr);
@@ -186,7 +196,7 @@ fn noise_above_the_thesis_limit_is_refused_unless_allowed() {
     let allowed = config(
         dir.path(),
         "noisy-allowed.toml",
-        "lambda_d = 0.2\nallow_high_noise = true",
+        &format!("{NOISY}\nallow_high_noise = true"),
     );
     let out = imcd(&allowed, &["--check-config"]);
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
@@ -197,11 +207,11 @@ fn noise_above_the_thesis_limit_is_refused_unless_allowed() {
         "{printed}"
     );
 
-    let out = imcctl(&["design", "--lambda-d", "0.2"]);
+    let out = imcctl(&[&["design"][..], &NOISY_FLAGS].concat());
     assert_eq!(out.status.code(), Some(2));
     let line = one_line(&out.stderr);
     assert!(line.contains("--allow-high-noise"), "{line}");
-    let out = imcctl(&["design", "--lambda-d", "0.2", "--allow-high-noise"]);
+    let out = imcctl(&[&["design"][..], &NOISY_FLAGS, &["--allow-high-noise"]].concat());
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
     for (cfg, code) in [(&cfg, 2), (&allowed, 0)] {
         let out = imcctl(&["design", "--config", cfg.to_str().unwrap()]);

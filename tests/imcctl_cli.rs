@@ -152,6 +152,26 @@ fn config_file_control_section_is_a_design() {
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["spec"]["model"], "listing");
+    // As the daemon reads it: the preset fills the keys left out, "auto" leaves the Q_D order
+    // to the design, and the sample rate is loop.rate_hz.
+    std::fs::write(
+        &cfg,
+        "[loop]\nrate_hz = 200\n[control]\npreset = 'thesis-1dof'\nqd_order = 'auto'\n",
+    )
+    .unwrap();
+    let out = imcctl(&["design", "--config", cfg.to_str().unwrap(), "--json"]);
+    let from_file: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let out = imcctl(&[
+        "design",
+        "--preset",
+        "thesis-1dof",
+        "--rate",
+        "200",
+        "--json",
+    ]);
+    let from_flags: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(from_file["spec"], from_flags["spec"]);
+    assert_eq!(from_file["spec"]["qd_order"], serde_json::Value::Null);
     std::fs::write(&cfg, "[control]\nlamda = 0.9\n").unwrap();
     let out = imcctl(&["design", "--config", cfg.to_str().unwrap()]);
     assert!(!out.status.success());
@@ -189,8 +209,9 @@ fn fig42_is_one_command() {
         "{text}"
     );
     assert!(
-        text.lines()
-            .any(|l| l.starts_with("2-DOF") && l.contains("recovery (2 %) 1")),
+        text.lines().any(|l| l.starts_with("2-DOF")
+            && l.contains("recovery (2 %) ")
+            && !l.contains("not within the run")),
         "{text}"
     );
     assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
@@ -223,6 +244,12 @@ fn a_long_sim_streams_in_bounded_memory() {
     // 500001 samples: kept in memory, t,r,y,u,d alone need 20 MB, above the 16 MiB limit.
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("long.csv");
+    let short = String::from_utf8_lossy(&imcctl(&["sim"]).stdout).into_owned();
+    let disturbance = short
+        .lines()
+        .find(|l| l.starts_with("disturbance:"))
+        .unwrap_or_else(|| panic!("{short}"))
+        .to_string();
     for extra in [&[][..], &["--csv", csv.to_str().unwrap()][..]] {
         let mut args = vec!["sim", "--duration", "5000"];
         args.extend_from_slice(extra);
@@ -230,9 +257,22 @@ fn a_long_sim_streams_in_bounded_memory() {
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(0), "{extra:?}: {stderr}");
         let stdout = String::from_utf8_lossy(&out.stdout);
-        // The recommended design's figures: the disturbance at 45 s and its recovery are those
-        // of the 90 s run; the IAE keeps only the tail the longer run adds (next to nothing).
-        assert!(stdout.contains("recovery (2 %) 14.27 s"), "{stdout}");
+        // The disturbance at 45 s, its peak, recovery and IAE after it are those of the 90 s
+        // run up to the tail the longer run adds to the IAE (next to nothing): the recovery
+        // part of the line is the same.
+        let recovery = |l: &str| {
+            l.split("recovery")
+                .nth(1)
+                .map(|r| r.split(',').next().unwrap_or("").to_string())
+        };
+        let long = stdout
+            .lines()
+            .find(|l| l.starts_with("disturbance:"))
+            .unwrap_or("");
+        assert!(
+            recovery(long).is_some() && recovery(long) == recovery(&disturbance),
+            "{stdout}\nvs 90 s: {disturbance}"
+        );
         assert!(!stdout.contains("DIVERGED"), "{stdout}");
     }
     let text = std::fs::read_to_string(&csv).unwrap();
@@ -273,7 +313,19 @@ fn streamed_sim_figures_are_the_stored_ones_to_the_bit() {
     // pinned: streaming changes no figure, not even in the last digit.
     let cases: [(&[&str], &str); 3] = [
         (
-            &["--preset", "recommended"],
+            // The recommended design until the tuner's pick replaced it (same figures).
+            &[
+                "--preset",
+                "recommended",
+                "--lambda",
+                "1.5",
+                "--lambda-d",
+                "1.5",
+                "--cancel",
+                "slowest",
+                "--qd-order",
+                "auto",
+            ],
             r#"{
   "iae": 10.403611302127663,
   "ise": 9.142441783472202,

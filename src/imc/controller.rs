@@ -115,11 +115,14 @@ impl Controller {
         let (q_free, q0) = (self.q.free_output(), self.q.feedthrough());
         let u = (q_free + q0 * (r - qd_free - qd0 * (y - m_free))) * self.inv_kappa;
         self.pending = Some((r, y, u));
-        // Rounding aside, the solved u satisfies the loop equations exactly.
+        // Rounding aside, the solved u satisfies the loop equations exactly. The rounding is
+        // relative to the largest term (a very fast Q's terms are huge and cancel), and a loop
+        // that has diverged to inf or NaN has nothing left to check.
         debug_assert!({
             let dhat = y - (m_free + m0 * u);
             let e = r - (qd_free + qd0 * dhat);
-            ((q_free + q0 * e) - u).abs() <= 1e-9 * (1.0 + u.abs())
+            let scale = 1.0 + u.abs() + q_free.abs() + (q0 * e).abs();
+            !scale.is_finite() || ((q_free + q0 * e) - u).abs() <= 1e-9 * scale
         });
         u
     }
@@ -371,6 +374,7 @@ mod tests {
                 lambda: 1.0,
                 lambda_d: 1.0,
                 qd_order: Some(2),
+                cancel: Cancel::Slowest,
                 anti_windup,
                 ..Preset::Recommended.spec()
             })

@@ -648,11 +648,19 @@ mod tests {
 
     #[test]
     fn a_gain_above_the_nominal_gain_margin_is_unstable_and_below_it_stable() {
+        // Designs with a finite upper gain margin (the recommended one has none).
+        let finite_gm = DesignSpec {
+            lambda: 1.5,
+            lambda_d: 1.5,
+            cancel: crate::imc::Cancel::Slowest,
+            qd_order: None,
+            ..Preset::Recommended.spec()
+        };
         for spec in [
-            Preset::Recommended.spec(),
+            finite_gm.clone(),
             DesignSpec {
                 lambda_d: 0.5,
-                ..Preset::Recommended.spec()
+                ..finite_gm
             },
         ] {
             let d = Design::new(&spec).unwrap();

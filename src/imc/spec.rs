@@ -164,6 +164,7 @@ impl Preset {
                 lambda_d: RECOMMENDED_LAMBDA_D_S,
                 qd_rule: QdRule::Eq32,
                 cancel: Cancel::Slowest,
+                qd_order: Some(RECOMMENDED_QD_ORDER),
                 ..base
             },
         }
@@ -180,10 +181,18 @@ impl DesignSpec {
     }
 }
 
+// The recommended design is the pick of `imcctl tune --robust --max-noise-gain 4 --objective
+// load-iae` under the thesis's noise limit (amplification <= 20), phase margin >= 45 deg and
+// gain margin >= 6 dB; the noise gain limit keeps one speed quantum's command step inside the
+// envelope's rate limit (README "Recommended design"). `tests/sh/preset_pick.sh` fails when the
+// tuner stops picking it.
+
 /// Recommended set-point filter time constant, s (see README "Recommended design").
-pub const RECOMMENDED_LAMBDA_S: f64 = 1.5;
+pub const RECOMMENDED_LAMBDA_S: f64 = 1.19;
 /// Recommended disturbance filter time constant, s (see README "Recommended design").
-pub const RECOMMENDED_LAMBDA_D_S: f64 = 1.5;
+pub const RECOMMENDED_LAMBDA_D_S: f64 = 2.0;
+/// Recommended n of Q_D's denominator (lambda_d s + 1)^n (see README "Recommended design").
+pub const RECOMMENDED_QD_ORDER: usize = 2;
 
 /// A word that names no choice.
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]

@@ -35,6 +35,10 @@ use super::{Cancel, Design, DesignError, DesignSpec, Structure};
 pub struct Constraints {
     /// Largest noise amplification max|Q Q_D(jw)| / |Q Q_D(0)| (the thesis's limit is 20).
     pub max_noise_amplification: f64,
+    /// Largest absolute noise gain max|Q Q_D(jw)|, command units per m/s of speed noise (none:
+    /// no limit). It bounds the command step one quantum of the measured speed causes, which
+    /// the envelope's rate limits must not be made to clip (README "Recommended design").
+    pub max_noise_gain: Option<f64>,
     /// Smallest phase margin, deg.
     pub min_phase_margin_deg: f64,
     /// Smallest upper gain margin, dB (no phase crossover counts as met).
@@ -52,6 +56,13 @@ impl Constraints {
                 "noise amplification limit {} must be a number of at least 1 (|Q Q_D| peaks at or above its DC gain)",
                 self.max_noise_amplification
             ));
+        }
+        if let Some(g) = self.max_noise_gain {
+            if !(g.is_finite() && g > 0.0) {
+                return bad(format!(
+                    "noise gain limit {g} must be a positive number (command units per m/s)"
+                ));
+            }
         }
         if !(self.min_phase_margin_deg.is_finite()
             && (0.0..180.0).contains(&self.min_phase_margin_deg))
@@ -351,7 +362,10 @@ fn judge(
         return Ok((Verdict::Unstable, None));
     }
     // NaN is too noisy.
-    if design.noise_amplification.is_nan() || design.noise_amplification > c.max_noise_amplification
+    if design.noise_amplification.is_nan()
+        || design.noise_amplification > c.max_noise_amplification
+        || c.max_noise_gain
+            .is_some_and(|g| !(design.noise_gain_peak <= g))
     {
         return Ok((Verdict::TooNoisy, None));
     }
@@ -710,6 +724,7 @@ mod tests {
         };
         let nominal = Constraints {
             max_noise_amplification: 20.0,
+            max_noise_gain: None,
             min_phase_margin_deg: 30.0,
             min_gain_margin_db: 3.0,
             robust: None,

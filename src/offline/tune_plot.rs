@@ -19,8 +19,10 @@ pub fn plot_front(report: &TuneReport, path: &Path, size: (u32, u32)) -> Result<
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let c = &report.constraints;
     let title = format!(
-        "IMC tuner: noise amplification <= {}, PM >= {} deg, GM >= {} dB{}; objective {}",
+        "IMC tuner: noise amplification <= {}{}, PM >= {} deg, GM >= {} dB{}; objective {}",
         c.max_noise_amplification,
+        c.max_noise_gain
+            .map_or(String::new(), |g| format!(", noise gain <= {g}")),
         c.min_phase_margin_deg,
         c.min_gain_margin_db,
         if c.robust.is_some() { ", robust" } else { "" },

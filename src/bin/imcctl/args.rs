@@ -45,9 +45,9 @@ pub struct DesignArgs {
     /// Poles Q_D cancels: all or slowest.
     #[arg(long)]
     pub cancel: Option<Cancel>,
-    /// The n of Q_D's denominator (lambda_d s + 1)^n; default numerator degree + 2.
-    #[arg(long = "qd-order")]
-    pub qd_order: Option<usize>,
+    /// The n of Q_D's denominator (lambda_d s + 1)^n, or auto (numerator degree + 2).
+    #[arg(long = "qd-order", value_parser = qd_order_arg)]
+    pub qd_order: Option<QdOrderArg>,
     /// Controller rate, Hz.
     #[arg(long)]
     pub rate: Option<f64>,
@@ -109,8 +109,8 @@ impl DesignArgs {
         if let Some(v) = self.cancel {
             s.cancel = v;
         }
-        if self.qd_order.is_some() {
-            s.qd_order = self.qd_order;
+        if let Some(QdOrderArg(n)) = self.qd_order {
+            s.qd_order = n;
         }
         if let Some(v) = self.rate {
             s.rate_hz = v;
@@ -124,6 +124,19 @@ impl DesignArgs {
         }
         Ok((s, allow_high_noise))
     }
+}
+
+/// `--qd-order`: a number, or `auto` (`None`: numerator degree + 2).
+#[derive(Clone, Copy, Debug)]
+pub struct QdOrderArg(pub Option<usize>);
+
+fn qd_order_arg(s: &str) -> Result<QdOrderArg, String> {
+    if s == "auto" {
+        return Ok(QdOrderArg(None));
+    }
+    s.parse()
+        .map(|n| QdOrderArg(Some(n)))
+        .map_err(|_| format!("'{s}': expected a whole number or auto"))
 }
 
 /// Input the user must fix (bad coefficients): `imcctl` exits 2 for it, as for a bad flag.
@@ -157,6 +170,28 @@ fn control_section(path: &std::path::Path) -> anyhow::Result<(DesignSpec, bool)>
     };
     control.remove("allow_unstable");
     control.remove("require_robust");
+    // As the daemon reads the section: keys left out come from `preset` (default
+    // recommended), `qd_order = "auto"` is numerator degree + 2, the rate is loop.rate_hz.
+    let base = match control.remove("preset") {
+        None => Preset::Recommended.spec(),
+        Some(toml::Value::String(w)) => w
+            .parse::<Preset>()
+            .map_err(|e| anyhow::anyhow!("{}: control.preset: {e}", path.display()))?
+            .spec(),
+        Some(v) => anyhow::bail!(
+            "{}: control.preset: expected a word, got {v}",
+            path.display()
+        ),
+    };
+    let auto_qd_order =
+        matches!(control.get("qd_order"), Some(toml::Value::String(w)) if w == "auto");
+    if auto_qd_order {
+        control.remove("qd_order");
+    }
+    let loop_rate = doc
+        .get("loop")
+        .and_then(|l| l.get("rate_hz"))
+        .and_then(|r| r.as_float().or(r.as_integer().map(|i| i as f64)));
     let allow_high_noise = match control.remove("allow_high_noise") {
         None => false,
         Some(toml::Value::Boolean(b)) => b,
@@ -165,8 +200,17 @@ fn control_section(path: &std::path::Path) -> anyhow::Result<(DesignSpec, bool)>
             path.display()
         ),
     };
-    let spec = toml::Value::Table(control)
+    let mut merged = toml::Table::try_from(&base)
+        .map_err(|e| anyhow::anyhow!("{}: control: {e}", path.display()))?;
+    merged.extend(control);
+    let mut spec = toml::Value::Table(merged)
         .try_into::<DesignSpec>()
         .map_err(|e| anyhow::anyhow!("{}: control: {}", path.display(), e.message()))?;
+    if auto_qd_order {
+        spec.qd_order = None;
+    }
+    if let Some(r) = loop_rate {
+        spec.rate_hz = r;
+    }
     Ok((spec, allow_high_noise))
 }

@@ -8,7 +8,7 @@ use imcd::imc::robust::UncertaintySet;
 use imcd::imc::tune::{tune, Constraints, Grid, Objective, TuneReport};
 use imcd::offline::tune_plot::plot_front;
 
-use super::args::{BadInput, DesignArgs};
+use super::args::{BadInput, DesignArgs, QdOrderArg};
 
 /// Arguments of `imcctl tune`.
 #[derive(clap::Args)]
@@ -22,6 +22,11 @@ pub struct Args {
         allow_hyphen_values = true
     )]
     max_noise_amplification: f64,
+    /// Largest absolute noise gain max|Q Q_D(jw)|, command units per m/s of speed noise
+    /// (default: no limit; README "Recommended design" derives 4 from the shipped bus and
+    /// envelope).
+    #[arg(long = "max-noise-gain", allow_hyphen_values = true)]
+    max_noise_gain: Option<f64>,
     /// Smallest phase margin, deg (nominal plant).
     #[arg(
         long = "min-phase-margin",
@@ -82,11 +87,21 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         .collect::<Result<Vec<_>, _>>()?;
     let constraints = Constraints {
         max_noise_amplification: args.max_noise_amplification,
+        max_noise_gain: args.max_noise_gain,
         min_phase_margin_deg: args.min_phase_margin_deg,
         min_gain_margin_db: args.min_gain_margin_db,
         robust: args.robust.then(UncertaintySet::default),
     };
     let d = &args.design;
+    let fixed_qd_order = match d.qd_order {
+        None => None,
+        Some(QdOrderArg(Some(n))) => Some(n),
+        Some(QdOrderArg(None)) => return Err(BadInput(
+            "--qd-order auto: the tuner searches whole orders (--qd-orders); fix one with a number"
+                .into(),
+        )
+        .into()),
+    };
     let grid = Grid {
         range_s: (args.lambda_min_s, args.lambda_max_s),
         points: args.grid_points,
@@ -94,7 +109,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         refine: !args.no_refine,
         fixed_lambda_s: d.lambda,
         fixed_lambda_d_s: d.lambda_d,
-        fixed_qd_order: d.qd_order,
+        fixed_qd_order,
         fixed_cancel: d.cancel,
     };
     constraints
@@ -110,8 +125,9 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     }
     let Some(pick) = report.pick.map(|i| &report.front[i]) else {
         eprintln!(
-            "imcctl: tune: no design meets the constraints (noise amplification <= {}, phase margin >= {} deg, gain margin >= {} dB{}) among {} judged",
+            "imcctl: tune: no design meets the constraints (noise amplification <= {}{}, phase margin >= {} deg, gain margin >= {} dB{}) among {} judged",
             constraints.max_noise_amplification,
+            noise_gain_words(constraints.max_noise_gain),
             constraints.min_phase_margin_deg,
             constraints.min_gain_margin_db,
             if args.robust { ", robust" } else { "" },
@@ -131,6 +147,11 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     Ok(0)
 }
 
+/// ", noise gain <= G" when the absolute limit is set.
+fn noise_gain_words(g: Option<f64>) -> String {
+    g.map_or(String::new(), |g| format!(", noise gain <= {g}"))
+}
+
 fn opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".into(), |x| format!("{x:.digits$}"))
 }
@@ -139,12 +160,13 @@ fn print_table(r: &TuneReport) {
     let c = &r.constraints;
     let s = &r.base;
     println!(
-        "tune: {} plant={} model={} rate={} Hz; constraints: noise amplification <= {}, phase margin >= {} deg, gain margin >= {} dB (or none){}",
+        "tune: {} plant={} model={} rate={} Hz; constraints: noise amplification <= {}{}, phase margin >= {} deg, gain margin >= {} dB (or none){}",
         s.structure,
         s.plant_label(),
         s.model,
         s.rate_hz,
         c.max_noise_amplification,
+        noise_gain_words(c.max_noise_gain),
         c.min_phase_margin_deg,
         c.min_gain_margin_db,
         if c.robust.is_some() {

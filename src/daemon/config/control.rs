@@ -51,7 +51,9 @@ pub(super) struct ControlFile {
     lambda_d: Option<f64>,
     qd_rule: Option<QdRule>,
     cancel: Option<Cancel>,
-    qd_order: Option<usize>,
+    /// Absent: the preset's; `"auto"` (`Some(None)`): numerator degree + 2; a number: that n.
+    #[serde(deserialize_with = "qd_order_word")]
+    qd_order: Option<Option<usize>>,
     rate_hz: Option<f64>,
     anti_windup: Option<AntiWindup>,
 }
@@ -61,6 +63,34 @@ pub(super) struct ControlFile {
 fn preset_word<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Preset>, D::Error> {
     let word = String::deserialize(d)?;
     word.parse().map(Some).map_err(serde::de::Error::custom)
+}
+
+/// The word the effective config prints for a Q_D order left to the design (numerator degree
+/// + 2), so that a preset whose order is fixed cannot fill it in when the printed config is
+/// loaded again.
+pub(super) const QD_ORDER_AUTO: &str = "auto";
+
+/// `qd_order`: a whole number, or `"auto"`.
+fn qd_order_word<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Option<Option<usize>>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Word {
+        N(usize),
+        S(String),
+    }
+    match Word::deserialize(d).map_err(|_| {
+        serde::de::Error::custom(format!(
+            "expected a whole number or \"{QD_ORDER_AUTO}\" (numerator degree + 2)"
+        ))
+    })? {
+        Word::N(n) => Ok(Some(Some(n))),
+        Word::S(s) if s == QD_ORDER_AUTO => Ok(Some(None)),
+        Word::S(s) => Err(serde::de::Error::custom(format!(
+            "'{s}': expected a whole number or \"{QD_ORDER_AUTO}\" (numerator degree + 2)"
+        ))),
+    }
 }
 
 impl ControlFile {
@@ -91,7 +121,7 @@ impl ControlFile {
             lambda_d: self.lambda_d.unwrap_or(base.lambda_d),
             qd_rule: self.qd_rule.unwrap_or(base.qd_rule),
             cancel: self.cancel.unwrap_or(base.cancel),
-            qd_order: self.qd_order.or(base.qd_order),
+            qd_order: self.qd_order.unwrap_or(base.qd_order),
             rate_hz: loop_rate_hz,
             anti_windup: self.anti_windup.unwrap_or(base.anti_windup),
         };

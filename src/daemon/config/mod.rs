@@ -250,6 +250,17 @@ impl Config {
     /// again gives the same configuration.
     pub fn to_toml(&self) -> String {
         // Every field is a TOML-representable scalar, table or option: serialisation cannot fail.
-        toml::to_string(self).unwrap_or_else(|e| format!("# cannot print the config: {e}\n"))
+        let mut v = match toml::Value::try_from(self) {
+            Ok(v) => v,
+            Err(e) => return format!("# cannot print the config: {e}\n"),
+        };
+        // TOML has no null: an order left to the design is spelled out, or loading the printed
+        // config again would take the default preset's order in its place.
+        if self.control.design.qd_order.is_none() {
+            if let Some(c) = v.get_mut("control").and_then(|c| c.as_table_mut()) {
+                c.insert("qd_order".into(), control::QD_ORDER_AUTO.into());
+            }
+        }
+        toml::to_string(&v).unwrap_or_else(|e| format!("# cannot print the config: {e}\n"))
     }
 }
