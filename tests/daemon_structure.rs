@@ -19,13 +19,14 @@ use imcd::safety::{FaultBits, State};
 /// lambda_d 0.26, Q_D by eq 3.2 cancelling every pole): its 2-DOF twin is UNSTABLE with the
 /// full plant in the loop (discrete spectral radius 1.0049, `imcctl design --preset thesis-1dof
 /// --structure 2dof`), so only 1-DOF can be engaged.
-const TWO_DOF_UNSTABLE: [(&str, &str); 6] = [
+const TWO_DOF_UNSTABLE: [(&str, &str); 7] = [
     ("IMCD_CONTROL__MODEL", "listing"),
     ("IMCD_CONTROL__STRUCTURE", "1dof"),
     ("IMCD_CONTROL__LAMBDA", "0.9"),
     ("IMCD_CONTROL__LAMBDA_D", "0.26"),
     ("IMCD_CONTROL__QD_RULE", "eq3.2"),
     ("IMCD_CONTROL__CANCEL", "all"),
+    ("IMCD_CONTROL__QD_ORDER", "auto"),
 ];
 
 /// A rig armed in Standby with the plant at rest at V0.

@@ -169,6 +169,7 @@ mod tests {
             lambda_d: 0.5,
             qd_rule: QdRule::Eq32,
             cancel: Cancel::All,
+            qd_order: None,
             ..Preset::Recommended.spec()
         }
     }

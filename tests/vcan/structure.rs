@@ -17,13 +17,14 @@ use super::support::{imcd_on_vcan0, open, run, send, Kill};
 
 /// The shipped `[control]` turned into the thesis's 1-DOF design, whose 2-DOF twin is unstable
 /// with the full plant (as in tests/daemon_structure.rs).
-const TWO_DOF_UNSTABLE: [(&str, &str); 6] = [
+const TWO_DOF_UNSTABLE: [(&str, &str); 7] = [
     ("IMCD_CONTROL__MODEL", "listing"),
     ("IMCD_CONTROL__STRUCTURE", "1dof"),
     ("IMCD_CONTROL__LAMBDA", "0.9"),
     ("IMCD_CONTROL__LAMBDA_D", "0.26"),
     ("IMCD_CONTROL__QD_RULE", "eq3.2"),
     ("IMCD_CONTROL__CANCEL", "all"),
+    ("IMCD_CONTROL__QD_ORDER", "auto"),
 ];
 
 /// imcd on vcan0 ([`imcd_on_vcan0`]) with `extra` overrides, and its log in `log`.
