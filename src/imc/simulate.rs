@@ -203,19 +203,41 @@ fn validate_scenario(scenario: &Scenario) -> Result<(), DesignError> {
     Ok(())
 }
 
+/// The plant side of the closed loop, one controller period at a time: the loop of
+/// [`simulate_loop`] is the same whatever is in it (the design's LTI plant by ZOH here, the
+/// nonlinear vehicle of `plant/` in `offline::realistic`).
+pub trait LoopPlant {
+    /// The speed deviation the controller measures at the start of the period beginning at
+    /// `t_s` (before the scenario's output disturbance), m/s. Must not depend on the command
+    /// of this period (the plant is strictly proper).
+    fn output(&mut self, t_s: f64) -> f64;
+    /// Applies effort `u` (plant units, the scenario's input disturbance included) for the
+    /// period beginning at `t_s`.
+    fn advance(&mut self, t_s: f64, u: f64);
+}
+
+/// The design's plant discretised by exact ZOH at the loop period.
+struct ZohPlant(crate::lti::DiscreteSsState);
+
+impl LoopPlant for ZohPlant {
+    fn output(&mut self, _t_s: f64) -> f64 {
+        self.0.free_output()
+    }
+    fn advance(&mut self, _t_s: f64, u: f64) {
+        self.0.commit(u);
+    }
+}
+
 /// Runs `scenario` on `design` in constant memory: hands each sample to `on_sample` as it is
 /// made and computes the figures online (the same figures, to the bit, as [`figures`] of the
 /// stored run). At most [`MAX_SAMPLES`] samples; a run that diverges stops at that sample.
 pub fn simulate_each<E: From<DesignError>>(
     design: &Design,
     scenario: &Scenario,
-    mut on_sample: impl FnMut(&Sample) -> Result<(), E>,
+    on_sample: impl FnMut(&Sample) -> Result<(), E>,
 ) -> Result<SimFigures, E> {
-    validate_scenario(scenario)?;
-    let n = sample_count(design, scenario, MAX_SAMPLES)?;
     let ts = design.period_s();
-    let mut ctrl = Controller::new(design)?;
-    let mut plant = c2d_zoh(&Ss::from_tf(&design.plant).map_err(DesignError::from)?, ts)
+    let plant = c2d_zoh(&Ss::from_tf(&design.plant).map_err(DesignError::from)?, ts)
         .and_then(|p| p.state())
         .map_err(DesignError::from)?;
     if plant.feedthrough() != 0.0 {
@@ -223,8 +245,34 @@ pub fn simulate_each<E: From<DesignError>>(
             DesignError::Parameter("the plant in the loop must be strictly proper".into()).into(),
         );
     }
+    let setpoint = scenario.setpoint;
+    simulate_loop(
+        design,
+        scenario,
+        &mut ZohPlant(plant),
+        |_| setpoint,
+        FigureAccumulator::new(scenario, ts),
+        on_sample,
+    )
+}
+
+/// The closed loop of [`simulate_each`] with any plant: the set speed (deviation, m/s) at
+/// each sample's time from `setpoint_at` (through the scenario's shaper, if any), the
+/// scenario's disturbance, clamp and delay, the daemon's controller with its anti-windup, and
+/// the figures accumulated by `figs`.
+pub fn simulate_loop<E: From<DesignError>, P: LoopPlant>(
+    design: &Design,
+    scenario: &Scenario,
+    plant: &mut P,
+    setpoint_at: impl Fn(f64) -> f64,
+    mut figs: FigureAccumulator,
+    mut on_sample: impl FnMut(&Sample) -> Result<(), E>,
+) -> Result<SimFigures, E> {
+    validate_scenario(scenario)?;
+    let n = sample_count(design, scenario, MAX_SAMPLES)?;
+    let ts = design.period_s();
+    let mut ctrl = Controller::new(design)?;
     let mut delay = std::collections::VecDeque::from(vec![0.0; scenario.delay_samples]);
-    let mut figs = FigureAccumulator::new(scenario, ts);
     // As in the daemon, the shaper is stepped before each computation: sample k sees the
     // profile at (k + 1) periods.
     let mut shaper = match scenario.setpoint_shaping {
@@ -250,11 +298,12 @@ pub fn simulate_each<E: From<DesignError>>(
             DisturbanceKind::Output => (0.0, d),
             DisturbanceKind::None => (0.0, 0.0),
         };
+        let target = setpoint_at(t);
         let r = match &mut shaper {
-            Some(s) => s.step(scenario.setpoint),
-            None => scenario.setpoint,
+            Some(s) => s.step(target),
+            None => target,
         };
-        let y = plant.free_output() + d_out;
+        let y = plant.output(t) + d_out;
         let u_cmd = ctrl.compute(r, y);
         let u = u_cmd.clamp(
             scenario.u_min.unwrap_or(f64::NEG_INFINITY),
@@ -263,7 +312,7 @@ pub fn simulate_each<E: From<DesignError>>(
         ctrl.commit(u);
         delay.push_back(u);
         let u_plant = delay.pop_front().unwrap_or(u);
-        plant.commit(u_plant + d_in);
+        plant.advance(t, u_plant + d_in);
         let sample = Sample { t, r, y, u, d };
         figs.push(&sample);
         on_sample(&sample)?;

@@ -7,6 +7,8 @@ pub mod fault_check;
 pub mod log_trace;
 pub mod monitor;
 pub mod plot;
+pub mod realistic;
+pub mod realistic_sweep;
 pub mod replay;
 pub mod summary;
 pub mod trace;

@@ -271,6 +271,22 @@ pub struct RealisticPlant {
     tyre_force_n: [f64; 4],
 }
 
+/// Where a run of the realistic plant starts, for a vehicle whose powertrain was shaped at
+/// another point (see [`RealisticPlant::at_point`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OperatingPoint {
+    /// Vehicle speed at the start, m/s.
+    pub speed_mps: f64,
+    /// Road grade at the start, rad (positive uphill).
+    pub grade_rad: f64,
+    /// The vehicle's mass, kg (the body; the powertrain keeps the shaping's).
+    pub mass_kg: f64,
+    /// The net wheel force demand at `u = 0`, N. `None`: the resistance at this point
+    /// (drag, rolling, grade), so `u = 0` holds the speed there, as the emulator's `v0` does;
+    /// `Some(0.0)` is a coast-down (no drive, no brake).
+    pub trim_force_n: Option<f64>,
+}
+
 impl RealisticPlant {
     /// The vehicle cruising at `v0_mps` on a flat road with `u = 0`, in equilibrium (driven
     /// wheels at the slip that carries the resistance). `g` is the speed response the
@@ -282,6 +298,32 @@ impl RealisticPlant {
         p: &VehicleParams,
         tyre: Burckhardt,
     ) -> Result<Self, PlantError> {
+        let point = OperatingPoint {
+            speed_mps: v0_mps,
+            grade_rad: 0.0,
+            mass_kg: p.mass_kg,
+            trim_force_n: None,
+        };
+        Self::at_point(g, v0_mps, p, &point, dt_s, tyre)
+    }
+
+    /// The vehicle `p` with its powertrain shaped so that at `shaped_at_mps` on a flat road,
+    /// with `p`'s own mass, its small-signal response is `g` ([`Self::new`]), started at
+    /// `point` instead: another speed, grade or mass. The powertrain's dynamics `P(s)` stay
+    /// those of the shaping point, so away from it the speed response is no longer `g`: its
+    /// gain and poles move with the drag slope `rho C_d A v` and the mass, as a real
+    /// vehicle's do. The wheels start at the slip that carries the trim force (brake slip on
+    /// all four wheels when it is negative), the vehicle at `point.speed_mps`; the run is in
+    /// equilibrium when the trim is the resistance and the road stays at `point.grade_rad`.
+    /// An error names the point when the surface `tyre` cannot carry the trim force.
+    pub fn at_point(
+        g: &Tf,
+        shaped_at_mps: f64,
+        p: &VehicleParams,
+        point: &OperatingPoint,
+        dt_s: f64,
+        tyre: Burckhardt,
+    ) -> Result<Self, PlantError> {
         p.validate()?;
         if !g.is_strictly_proper() {
             return Err(param(
@@ -290,12 +332,26 @@ impl RealisticPlant {
             ));
         }
         let m_eff = p.effective_mass_kg();
-        let c_v = p.resistance_slope(v0_mps);
+        let c_v = p.resistance_slope(shaped_at_mps);
         let gn = g.normalize();
         let num = Poly::from_descending(&[m_eff, c_v]) * gn.num();
         let h = Tf::new(num, gn.den().clone())?;
         let powertrain = c2d_zoh(&Ss::from_tf(&h)?, dt_s)?.state()?;
-        let f0_n = p.resistance_n(v0_mps, 0.0);
+        let p = VehicleParams {
+            mass_kg: point.mass_kg,
+            ..p.clone()
+        };
+        p.validate()?;
+        let v0_mps = point.speed_mps;
+        if !(v0_mps.is_finite() && v0_mps >= 0.0) {
+            return Err(param(
+                "v0_mps",
+                format!("must be a speed >= 0, got {v0_mps}"),
+            ));
+        }
+        let f0_n = point
+            .trim_force_n
+            .unwrap_or_else(|| p.resistance_n(v0_mps, point.grade_rad));
 
         let weight = p.mass_kg * G_MPS2;
         let front = weight * p.front_load_share / 2.0;
@@ -310,12 +366,25 @@ impl RealisticPlant {
         let brake_share = [bf, bf, br, br];
 
         let r = p.wheel_radius_m;
+        let cos = point.grade_rad.cos();
         let mut omega = [v0_mps / r; 4];
         let mut tyre_force_n = [0.0; 4];
         for i in 0..4 {
-            if driven[i] {
-                let per_wheel = f0_n / 2.0;
-                let lambda = tyre.slip_for_mu(per_wheel / normal_n[i]).ok_or_else(|| {
+            // Drive acts on the driven wheels, a brake on all four by the brake shares.
+            let per_wheel = if f0_n >= 0.0 {
+                if !driven[i] {
+                    continue;
+                }
+                f0_n / 2.0
+            } else {
+                f0_n * brake_share[i]
+            };
+            if per_wheel == 0.0 {
+                continue;
+            }
+            let lambda = tyre
+                .slip_for_mu(per_wheel.abs() / (normal_n[i] * cos))
+                .ok_or_else(|| {
                     param(
                         "v0_mps",
                         format!(
@@ -323,13 +392,17 @@ impl RealisticPlant {
                         ),
                     )
                 })?;
-                // lambda = 1 - v/(w r) when the wheel is faster than the vehicle.
-                omega[i] = v0_mps / (r * (1.0 - lambda));
-                tyre_force_n[i] = per_wheel;
-            }
+            // lambda = 1 - v/(w r) when the wheel is faster than the vehicle (drive), and
+            // w r / v - 1 when slower (brake).
+            omega[i] = if per_wheel > 0.0 {
+                v0_mps / (r * (1.0 - lambda))
+            } else {
+                v0_mps * (1.0 - lambda) / r
+            };
+            tyre_force_n[i] = per_wheel;
         }
         Ok(RealisticPlant {
-            p: p.clone(),
+            p,
             powertrain,
             f0_n,
             v_mps: v0_mps,
@@ -340,7 +413,7 @@ impl RealisticPlant {
             brake_share,
             dt_s,
             f_cmd_n: f0_n,
-            f_drive_n: f0_n,
+            f_drive_n: f0_n.max(0.0),
             tyre_force_n,
         })
     }
@@ -393,11 +466,12 @@ impl RealisticPlant {
             let normal = self.normal_n[i] * cos;
             let w = self.omega[i];
             let (lambda, dl_dw) = slip_and_derivative(w * r, v, eps);
-            let fx = road.tyre.mu(lambda) * normal;
+            let (mu, dmu) = road.tyre.mu_and_slope(lambda);
+            let fx = mu * normal;
             let wdot = (t_drive - t_brake - fx * r) / inertia;
             // d(wdot)/dw through the tyre force; linearised backward Euler on the stable
             // branch (jac < 0), forward Euler past the peak where the physics is unstable.
-            let jac = -(r / inertia) * normal * road.tyre.dmu_dslip(lambda) * dl_dw * r;
+            let jac = -(r / inertia) * normal * dmu * dl_dw * r;
             let denom = (1.0 - h * jac).max(1.0);
             self.omega[i] = (w + h * wdot / denom).max(0.0);
         }

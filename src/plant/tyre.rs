@@ -83,6 +83,21 @@ impl Burckhardt {
         self.c1 * self.c2 * (-self.c2 * lambda.abs()).exp() - self.c3
     }
 
+    /// `(mu(lambda), d mu / d lambda (lambda))` with one exponential: the same values, to
+    /// the bit, as [`Self::mu`] and [`Self::dmu_dslip`] (the plant's inner loop needs both).
+    pub fn mu_and_slope(&self, lambda: f64) -> (f64, f64) {
+        let s = lambda.clamp(-1.0, 1.0);
+        let a = s.abs();
+        let e = (-self.c2 * a).exp();
+        let mu = s.signum() * (self.c1 * (1.0 - e) - self.c3 * a);
+        let slope = if lambda.abs() > 1.0 {
+            0.0
+        } else {
+            self.c1 * self.c2 * e - self.c3
+        };
+        (mu, slope)
+    }
+
     /// The peak `(lambda*, mu_max)` for positive slip: `lambda* = ln(c1 c2 / c3) / c2`, or
     /// full slip when the curve never falls (`c3 = 0` or the maximum lies beyond 1).
     pub fn peak(&self) -> (f64, f64) {
@@ -136,6 +151,17 @@ mod tests {
         let (s, mu) = Surface::Ice.burckhardt().peak();
         assert_eq!(s, 1.0);
         assert!((mu - 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn mu_and_slope_is_mu_and_dmu_to_the_bit() {
+        for c in [Surface::DryAsphalt, Surface::Snow, Surface::Ice].map(Surface::burckhardt) {
+            for l in [-1.5, -1.0, -0.3, -1e-3, 0.0, 2e-3, 0.17, 0.999, 1.0, 1.2] {
+                let (mu, slope) = c.mu_and_slope(l);
+                assert_eq!(mu.to_bits(), c.mu(l).to_bits(), "{l}");
+                assert_eq!(slope.to_bits(), c.dmu_dslip(l).to_bits(), "{l}");
+            }
+        }
     }
 
     #[test]

@@ -6,7 +6,7 @@ use anyhow::Context;
 use imcd::imc::{AntiWindup, Cancel, DesignSpec, ModelChoice, Preset, QdRule, Structure};
 
 /// Design choices; each flag overrides the preset or config file it starts from.
-#[derive(clap::Args, Debug)]
+#[derive(clap::Args, Debug, Clone)]
 pub struct DesignArgs {
     /// Start from a named design: thesis-1dof, thesis-2dof or recommended (the default).
     #[arg(long)]
@@ -14,9 +14,10 @@ pub struct DesignArgs {
     /// Start from the `[control]` section of a daemon TOML config (imcd.toml).
     #[arg(long, conflicts_with = "preset")]
     pub config: Option<PathBuf>,
-    /// The model in the loop: full (eq 4.9), listing or eq4.10.
-    #[arg(long, conflicts_with_all = ["plant_num", "plant_den"])]
-    pub plant: Option<ModelChoice>,
+    /// The model in the loop: full (eq 4.9), listing or eq4.10; `imcctl sim` also takes
+    /// realistic (plant/'s nonlinear vehicle, see its --help).
+    #[arg(long, conflicts_with_all = ["plant_num", "plant_den"], value_parser = parse_plant)]
+    pub plant: Option<PlantChoice>,
     /// The plant in the loop by its numerator coefficients "b_m ... b_0", highest power of s
     /// first (continuous time; with --plant-den, in place of --plant).
     #[arg(long = "plant-num", value_name = "COEFFS", allow_hyphen_values = true)]
@@ -72,6 +73,13 @@ impl DesignArgs {
             (None, None) => (Preset::Recommended.spec(), false),
         };
         if let Some(v) = self.plant {
+            let PlantChoice::Model(v) = v else {
+                return Err(BadInput(
+                    "--plant realistic is only for imcctl sim (imcctl robust takes --realistic)"
+                        .into(),
+                )
+                .into());
+            };
             s.plant = v;
             s.plant_num = None;
             s.plant_den = None;
@@ -123,6 +131,41 @@ impl DesignArgs {
             imcd::imc::models::plant(&s).map_err(|e| BadInput(e.to_string()))?;
         }
         Ok((s, allow_high_noise))
+    }
+}
+
+/// `--plant`: a named LTI model, or the realistic vehicle (`imcctl sim` only).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PlantChoice {
+    /// A named model of `imc::models`.
+    Model(ModelChoice),
+    /// plant/'s realistic vehicle.
+    Realistic,
+}
+
+fn parse_plant(s: &str) -> Result<PlantChoice, String> {
+    if s == "realistic" {
+        return Ok(PlantChoice::Realistic);
+    }
+    s.parse::<ModelChoice>()
+        .map(PlantChoice::Model)
+        .map_err(|e| format!("{e} (imcctl sim also takes realistic)"))
+}
+
+impl DesignArgs {
+    /// True for `--plant realistic`.
+    pub fn realistic(&self) -> bool {
+        self.plant == Some(PlantChoice::Realistic)
+    }
+
+    /// The design request with `--plant realistic` taken out (the design keeps its own
+    /// plant for validation; the realistic vehicle is the caller's).
+    pub fn spec_without_realistic(&self) -> anyhow::Result<DesignSpec> {
+        let mut a = self.clone();
+        if a.realistic() {
+            a.plant = None;
+        }
+        a.spec()
     }
 }
 

@@ -16,6 +16,7 @@ mod plot;
 mod replay;
 mod robust;
 mod sim;
+mod sim_realistic;
 mod summary;
 mod tune;
 

@@ -3,6 +3,8 @@
 
 use imcd::imc::robust::{sweep, UncertaintySet};
 use imcd::imc::Design;
+use imcd::offline::realistic;
+use imcd::offline::realistic_sweep::{self, Grid};
 
 use super::args::{BadInput, DesignArgs};
 
@@ -41,11 +43,26 @@ pub struct Args {
     /// Print JSON instead of the table.
     #[arg(long)]
     json: bool,
+    /// Sweep plant/'s realistic vehicle over operating points instead of the LTI set: speed
+    /// 5, 10, 20, 30, 40 m/s x grade -6, 0, +6 % x mass -20, 0, +20 % x road dry asphalt,
+    /// wet asphalt, ice (135 points); each runs `imcctl sim --plant realistic` at the point
+    /// with a +1 m/s set point at 0 s, a unit input load at 45 s, 90 s, one sample of delay
+    /// and the daemon's envelope clamp. Exit 2 naming the failing points (DIVERGED,
+    /// WHEELSPIN, STOPPED, NOT SETTLED); points the road cannot carry are INFEASIBLE and
+    /// left out of the verdict.
+    #[arg(long, conflicts_with_all = ["gain_pct", "freq_pct", "damping_pct", "delay_samples"])]
+    realistic: bool,
+    /// --realistic: worker threads (the result does not depend on it).
+    #[arg(long, default_value_t = 2, requires = "realistic")]
+    threads: usize,
 }
 
 /// Runs `imcctl robust`: exit 0 when every point of the set is stable, 2 (with UNSTABLE and
 /// the points named) when one is not.
 pub fn run(args: Args) -> anyhow::Result<i32> {
+    if args.realistic {
+        return run_realistic(&args);
+    }
     let set = UncertaintySet {
         gain_pct: args.gain_pct,
         freq_pct: args.freq_pct,
@@ -75,6 +92,35 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         Ok(0)
     } else {
         eprintln!("imcctl: robust: {}", report.verdict());
+        Ok(2)
+    }
+}
+
+/// `imcctl robust --realistic`: the operating-point sweep on the realistic vehicle.
+fn run_realistic(args: &Args) -> anyhow::Result<i32> {
+    let spec = args.design.spec()?;
+    let design = Design::new(&spec)?;
+    let vehicle = realistic::default_vehicle()?;
+    let report = realistic_sweep::sweep(&design, &vehicle, &Grid::default(), args.threads)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "design: {} {} lambda={} lambda_d={} model={} rate={} Hz anti-windup={}; plant: realistic (default vehicle, shaped for eq 4.9 at 20 m/s)",
+            spec.structure,
+            spec.qd_rule,
+            spec.lambda,
+            spec.lambda_d,
+            spec.model,
+            spec.rate_hz,
+            spec.anti_windup
+        );
+        print!("{report}");
+    }
+    if report.all_ok {
+        Ok(0)
+    } else {
+        eprintln!("imcctl: robust --realistic: {}", report.verdict());
         Ok(2)
     }
 }

@@ -11,22 +11,27 @@ use imcd::imc::Design;
 use imcd::offline::CsvWriter;
 
 use super::args::{BadInput, DesignArgs};
+use super::sim_realistic::{self, RealisticArgs};
 
 /// Arguments of `imcctl sim`.
 #[derive(clap::Args)]
-#[command(after_help = SAMPLE_LIMIT_HELP)]
+#[command(after_help = SIM_HELP)]
 pub struct Args {
     #[command(flatten)]
     design: DesignArgs,
-    /// Length of the run, s.
-    #[arg(long, default_value_t = 90.0)]
-    duration: f64,
-    /// Set-point step at t = 0, m/s.
-    #[arg(long, default_value_t = 1.0)]
-    setpoint: f64,
-    /// Disturbance entry: input (load, plant units), output (m/s) or none.
-    #[arg(long, default_value = "input", value_parser = parse_disturbance)]
-    disturbance: DisturbanceKind,
+    #[command(flatten)]
+    realistic: RealisticArgs,
+    /// Length of the run, s [default: 90; with --scenario its duration_s].
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Set-point step at t = 0, m/s [default: 1; with --scenario 0, its set-speed presses
+    /// change it].
+    #[arg(long, allow_hyphen_values = true)]
+    setpoint: Option<f64>,
+    /// Disturbance entry: input (load, plant units), output (m/s) or none [default: input;
+    /// with --scenario none, its [[disturbance]] items act].
+    #[arg(long, value_parser = parse_disturbance)]
+    disturbance: Option<DisturbanceKind>,
     /// Disturbance step time, s.
     #[arg(long = "disturbance-time", default_value_t = 45.0)]
     disturbance_time: f64,
@@ -70,11 +75,27 @@ pub struct Args {
     json: bool,
 }
 
-/// The run's size limit, for `--help`.
-const SAMPLE_LIMIT_HELP: &str = concat!(
+/// The run's size limit and the realistic plant, for `--help`.
+const SIM_HELP: &str = concat!(
     "A run has duration x rate + 1 samples, at most 100000000 (1e8: 11.6 days at 100 Hz); ",
     "a longer one is refused. The run is streamed (constant memory); a --csv of 1e8 rows is ",
-    "about 5 GB."
+    "about 5 GB.\n\n",
+    "--plant realistic: the same loop (controller, structure, anti-windup, set-point profile, ",
+    "clamp, delay) with plant/'s nonlinear vehicle in it (drag, rolling resistance, grade, four ",
+    "wheels with tyre slip), engaged from t = 0 with u = 0 holding the engaged speed. Default ",
+    "scenario (no --scenario): plant/'s default vehicle (1500 kg, front-wheel drive, dry asphalt, ",
+    "powertrain shaped so that its small-signal response at 20 m/s is eq 4.9), engaged at ",
+    "20 m/s on a flat road, set point +1 m/s at t = 0, unit input load at 45 s, 90 s. ",
+    "--scenario FILE (an imcd-plant scenario, see scenarios/README.md) gives the vehicle ",
+    "([plant], [plant.realistic], v0_mps, [actuator]), its surface patches, [[disturbance]] ",
+    "items and set-speed presses on their own time axis (engage, cancel, brake, faults and ",
+    "noise are the emulator's and not used). --speed, --grade, --mass and --surface start ",
+    "the run elsewhere than the vehicle was shaped for. The command is clamped to the ",
+    "daemon's default envelope (throttle_max_pct 100, brake_max_pct 50) through the ",
+    "scenario's [actuator] scale (u in -5..10 by default); --u-min/--u-max replace that. ",
+    "The envelope's rate limits and traction control are not modelled: exit 2 with DIVERGED, ",
+    "WHEELSPIN (driven slip above the daemon's slip_threshold 0.15) or STOPPED; a point the ",
+    "road cannot carry is refused (exit 2)."
 );
 
 // The help text states the library's limit: keep them together.
@@ -157,12 +178,31 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             );
         }
     }
-    let spec = args.design.spec()?;
+    let realistic = args.design.realistic();
+    if !realistic {
+        args.realistic.refuse_without_realistic()?;
+    }
+    let vehicle = if realistic {
+        Some(args.realistic.vehicle()?)
+    } else {
+        None
+    };
+    let from_file = args.realistic.scenario.is_some();
+    let spec = args.design.spec_without_realistic()?;
     let design = Design::new(&spec)?;
-    let sc = Scenario {
-        duration_s: args.duration,
-        setpoint: args.setpoint,
-        disturbance: args.disturbance,
+    let mut sc = Scenario {
+        duration_s: args.duration.unwrap_or(match &vehicle {
+            Some(v) if from_file => v.scenario.duration_s,
+            _ => 90.0,
+        }),
+        setpoint: args
+            .setpoint
+            .unwrap_or(if from_file { 0.0 } else { 1.0 }),
+        disturbance: args.disturbance.unwrap_or(if from_file {
+            DisturbanceKind::None
+        } else {
+            DisturbanceKind::Input
+        }),
         disturbance_time_s: args.disturbance_time,
         disturbance_size: args.disturbance_size,
         disturbance_end_s: args.disturbance_end,
@@ -176,6 +216,22 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             jerk_max_mps3: args.jerk_max_mps3,
         }),
     };
+    if let Some(vehicle) = &vehicle {
+        if sc.u_min.is_none() && sc.u_max.is_none() {
+            let (lo, hi) = vehicle.envelope_limits();
+            sc.u_min = Some(lo);
+            sc.u_max = Some(hi);
+        }
+        return sim_realistic::run(
+            &spec,
+            &design,
+            &sc,
+            vehicle,
+            &args.realistic,
+            args.csv.as_deref(),
+            args.json,
+        );
+    }
     let mut csv = match &args.csv {
         Some(path) => Some(CsvWriter::create(path)?),
         None => None,
@@ -210,7 +266,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         );
         println!(
             "set point: {} m/s, {} profile",
-            args.setpoint, args.setpoint_profile
+            sc.setpoint, args.setpoint_profile
         );
         println!("IAE {:.4} m, ISE {:.4} m^2/s", figs.iae, figs.ise);
         println!(
