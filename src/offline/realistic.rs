@@ -175,7 +175,8 @@ impl Point {
             self.speed_mps,
             self.grade_pct,
             self.mass_pct,
-            self.surface.map_or("(vehicle's surface)".to_string(), surface_word)
+            self.surface
+                .map_or("(vehicle's surface)".to_string(), surface_word)
         )
     }
 }
@@ -212,8 +213,27 @@ pub struct VehicleFigures {
     pub tyre_force_end_n: f64,
 }
 
+/// The vehicle at the end of one loop period (handed to [`run`]'s callback with the loop's
+/// sample of the period's start).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct VehicleSample {
+    /// Vehicle speed, m/s.
+    pub speed_mps: f64,
+    /// Driven-wheel slip (mean of the driven axle).
+    pub slip: f64,
+    /// Sum of the four tyre forces, N.
+    pub tyre_force_n: f64,
+    /// Net wheel force demand of the powertrain and brakes, N.
+    pub force_demand_n: f64,
+    /// Road grade, percent.
+    pub grade_pct: f64,
+    /// Peak friction coefficient of the road.
+    pub mu_max: f64,
+}
+
 /// The realistic plant as the loop sees it, stepping the internal steps of one period.
-struct LoopVehicle {
+struct LoopVehicle<'a> {
+    now: &'a std::cell::Cell<VehicleSample>,
     plant: RealisticPlant,
     schedule: Schedule,
     v0_mps: f64,
@@ -224,7 +244,7 @@ struct LoopVehicle {
     figs: VehicleFigures,
 }
 
-impl LoopPlant for LoopVehicle {
+impl LoopPlant for LoopVehicle<'_> {
     fn output(&mut self, _t_s: f64) -> f64 {
         let t_ns = self.k * self.step_ns;
         self.plant.speed_mps() - self.v0_mps + self.schedule.output_mps(t_ns)
@@ -248,12 +268,22 @@ impl LoopPlant for LoopVehicle {
             let v = self.plant.speed_mps();
             f.speed_min_mps = f.speed_min_mps.min(v);
             let mu_max = road.tyre.peak().1;
-            let grip = mu_max * self.plant.params().mass_kg * crate::plant::realistic::G_MPS2
+            let grip = mu_max
+                * self.plant.params().mass_kg
+                * crate::plant::realistic::G_MPS2
                 * road.grade_rad.cos();
             let used: f64 = self.plant.tyre_forces_n().iter().map(|x| x.abs()).sum();
             if grip > 0.0 {
                 f.friction_use_peak = f.friction_use_peak.max(used / grip);
             }
+            self.now.set(VehicleSample {
+                speed_mps: v,
+                slip: self.plant.driven_slip(),
+                tyre_force_n: self.plant.tyre_forces_n().iter().sum(),
+                force_demand_n: self.plant.force_demand_n(),
+                grade_pct,
+                mu_max,
+            });
         }
     }
 }
@@ -323,7 +353,7 @@ pub fn run(
     sc: &LoopScenario,
     vehicle: &Vehicle,
     point: &Point,
-    mut on_sample: impl FnMut(&Sample) -> anyhow::Result<()>,
+    mut on_sample: impl FnMut(&Sample, &VehicleSample) -> anyhow::Result<()>,
 ) -> anyhow::Result<RealisticRun> {
     let step_ns = vehicle.internal_step_ns;
     let period_ns = secs_to_ns(design.period_s());
@@ -355,7 +385,9 @@ pub fn run(
         tyre,
     )
     .map_err(RealisticError::from)?;
+    let now = std::cell::Cell::new(VehicleSample::default());
     let mut lv = LoopVehicle {
+        now: &now,
         plant,
         schedule: Schedule::new(&vehicle.scenario, tyre),
         v0_mps: point.speed_mps,
@@ -393,7 +425,7 @@ pub fn run(
     }
     let figs = FigureAccumulator::new(&fig_sc, design.period_s());
     let figures = simulate_loop(design, sc, &mut lv, setpoint_at, figs, |s: &Sample| {
-        on_sample(s)
+        on_sample(s, &now.get())
     })?;
     let mut vf = lv.figs;
     vf.speed_end_mps = lv.plant.speed_mps();

@@ -3,8 +3,8 @@
 //! the worst of each figure.
 //!
 //! Every point runs [`super::realistic::run`]: engaged at the point's speed with `u = 0`
-//! holding it, a +1 m/s set-point step at t = 0 and a unit input load at 30 s, 60 s, the
-//! daemon's one sample of transport delay and its envelope clamp. A point the road cannot
+//! holding it, a +1 m/s set-point step at t = 0 and a unit input load at 45 s, 90 s (the
+//! thesis scenario, as `imcctl robust` runs it on the LTI set), the daemon's one sample of transport delay and its envelope clamp. A point the road cannot
 //! carry (the cruise force there is above what the tyres can transmit) is INFEASIBLE: no
 //! controller can hold it, so it is listed and left out of the verdict.
 
@@ -240,7 +240,7 @@ fn one_point(
     vehicle: &Vehicle,
     point: &Point,
 ) -> anyhow::Result<PointOutcome> {
-    match realistic::run(design, sc, vehicle, point, |_| Ok(())) {
+    match realistic::run(design, sc, vehicle, point, |_, _| Ok(())) {
         Ok(r) => Ok(PointOutcome::Ran(r)),
         Err(e) => match e.downcast::<RealisticError>() {
             Ok(RealisticError::Plant(p)) => Ok(PointOutcome::Infeasible {
@@ -315,7 +315,16 @@ impl std::fmt::Display for SweepReport {
         writeln!(
             f,
             "{:<14} {:>5} {:>6} {:>5}  {:<11} {:>9} {:>9} {:>7} {:>7} {:>6}",
-            "road", "v", "grade", "mass", "verdict", "IAE_load", "recovery", "u_peak", "slip", "grip"
+            "road",
+            "v",
+            "grade",
+            "mass",
+            "verdict",
+            "IAE_load",
+            "recovery",
+            "u_peak",
+            "slip",
+            "grip"
         )?;
         writeln!(
             f,
@@ -362,9 +371,21 @@ impl std::fmt::Display for SweepReport {
             Some(WorstAt { value: None, point }) => format!("not within the run at {point}"),
             None => "-".into(),
         };
-        writeln!(f, "worst IAE after the load: {}", show(&self.worst_iae_after_load, " m"))?;
-        writeln!(f, "worst recovery (2 %): {}", show(&self.worst_recovery, " s"))?;
-        writeln!(f, "worst peak command: {}", show(&self.worst_u_peak, " plant units"))?;
+        writeln!(
+            f,
+            "worst IAE after the load: {}",
+            show(&self.worst_iae_after_load, " m")
+        )?;
+        writeln!(
+            f,
+            "worst recovery (2 %): {}",
+            show(&self.worst_recovery, " s")
+        )?;
+        writeln!(
+            f,
+            "worst peak command: {}",
+            show(&self.worst_u_peak, " plant units")
+        )?;
         writeln!(f, "worst driven slip: {}", show(&self.worst_slip_peak, ""))?;
         writeln!(
             f,

@@ -7,6 +7,13 @@ use imcd::offline::realistic;
 use imcd::offline::realistic_sweep::{self, Grid};
 
 use super::args::{BadInput, DesignArgs};
+use super::sim_realistic::parse_surface;
+
+/// The words of a list separated by spaces or commas.
+fn words(text: &str) -> impl Iterator<Item = &str> {
+    text.split(|c: char| c.is_whitespace() || c == ',')
+        .filter(|t| !t.is_empty())
+}
 
 /// Arguments of `imcctl robust`.
 #[derive(clap::Args)]
@@ -49,9 +56,31 @@ pub struct Args {
     /// with a +1 m/s set point at 0 s, a unit input load at 45 s, 90 s, one sample of delay
     /// and the daemon's envelope clamp. Exit 2 naming the failing points (DIVERGED,
     /// WHEELSPIN, STOPPED, NOT SETTLED); points the road cannot carry are INFEASIBLE and
-    /// left out of the verdict.
+    /// left out of the verdict. --speeds, --grades, --masses and --roads replace an axis.
     #[arg(long, conflicts_with_all = ["gain_pct", "freq_pct", "damping_pct", "delay_samples"])]
     realistic: bool,
+    /// --realistic: the engaged speeds, m/s (numbers separated by spaces or commas).
+    #[arg(long, value_name = "LIST", requires = "realistic")]
+    speeds: Option<String>,
+    /// --realistic: the steady grades, percent.
+    #[arg(
+        long,
+        value_name = "LIST",
+        requires = "realistic",
+        allow_hyphen_values = true
+    )]
+    grades: Option<String>,
+    /// --realistic: the mass changes, percent.
+    #[arg(
+        long,
+        value_name = "LIST",
+        requires = "realistic",
+        allow_hyphen_values = true
+    )]
+    masses: Option<String>,
+    /// --realistic: the roads (dry, wet, dry-concrete, snow, ice).
+    #[arg(long, value_name = "LIST", requires = "realistic")]
+    roads: Option<String>,
     /// --realistic: worker threads (the result does not depend on it).
     #[arg(long, default_value_t = 2, requires = "realistic")]
     threads: usize,
@@ -101,7 +130,40 @@ fn run_realistic(args: &Args) -> anyhow::Result<i32> {
     let spec = args.design.spec()?;
     let design = Design::new(&spec)?;
     let vehicle = realistic::default_vehicle()?;
-    let report = realistic_sweep::sweep(&design, &vehicle, &Grid::default(), args.threads)?;
+    let mut grid = Grid::default();
+    let numbers = |flag: &str, text: &str, ok: &dyn Fn(f64) -> bool| -> anyhow::Result<Vec<f64>> {
+        let v = words(text)
+            .map(|t| match t.parse::<f64>() {
+                Ok(x) if ok(x) => Ok(x),
+                _ => Err(BadInput(format!("{flag}: '{t}' is not a number in range"))),
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        if v.is_empty() {
+            return Err(BadInput(format!("{flag}: give at least one value")).into());
+        }
+        Ok(v)
+    };
+    if let Some(t) = &args.speeds {
+        grid.speeds_mps = numbers("--speeds", t, &|x| x > 0.0 && x <= 70.0)?;
+    }
+    if let Some(t) = &args.grades {
+        grid.grades_pct = numbers("--grades", t, &|x| x.abs() <= 30.0)?;
+    }
+    if let Some(t) = &args.masses {
+        grid.masses_pct = numbers("--masses", t, &|x| x > -90.0 && x <= 200.0)?;
+    }
+    if let Some(t) = &args.roads {
+        grid.surfaces = words(t)
+            .map(|w| parse_surface(w).map_err(BadInput))
+            .collect::<Result<Vec<_>, _>>()?;
+        if grid.surfaces.is_empty() {
+            return Err(BadInput("--roads: give at least one road".into()).into());
+        }
+    }
+    if args.threads == 0 {
+        return Err(BadInput("--threads must be at least 1".into()).into());
+    }
+    let report = realistic_sweep::sweep(&design, &vehicle, &grid, args.threads)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

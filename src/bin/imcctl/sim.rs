@@ -195,9 +195,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             Some(v) if from_file => v.scenario.duration_s,
             _ => 90.0,
         }),
-        setpoint: args
-            .setpoint
-            .unwrap_or(if from_file { 0.0 } else { 1.0 }),
+        setpoint: args.setpoint.unwrap_or(if from_file { 0.0 } else { 1.0 }),
         disturbance: args.disturbance.unwrap_or(if from_file {
             DisturbanceKind::None
         } else {

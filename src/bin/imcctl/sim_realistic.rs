@@ -60,9 +60,7 @@ impl RealisticArgs {
             ("--surface", self.surface.is_some()),
         ];
         match given.iter().find(|g| g.1) {
-            Some((flag, _)) => {
-                Err(BadInput(format!("{flag} needs --plant realistic")).into())
-            }
+            Some((flag, _)) => Err(BadInput(format!("{flag} needs --plant realistic")).into()),
             None => Ok(()),
         }
     }
@@ -71,8 +69,8 @@ impl RealisticArgs {
     pub fn vehicle(&self) -> anyhow::Result<Vehicle> {
         let v = match &self.scenario {
             Some(path) => {
-                let s = imcd::plant::Scenario::from_file(path)
-                    .map_err(|e| BadInput(e.to_string()))?;
+                let s =
+                    imcd::plant::Scenario::from_file(path).map_err(|e| BadInput(e.to_string()))?;
                 Vehicle::from_scenario(&s)
             }
             None => realistic::default_vehicle(),
@@ -121,7 +119,7 @@ pub fn run(
         Some(path) => Some(CsvWriter::create(path)?),
         None => None,
     };
-    let run = realistic::run(design, sc, vehicle, &point, |s: &Sample| {
+    let run = realistic::run(design, sc, vehicle, &point, |s: &Sample, _| {
         if let Some(w) = &mut csv {
             w.push(s.t, s.r, s.y, s.u, s.d)?;
         }
