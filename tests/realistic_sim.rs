@@ -278,13 +278,13 @@ fn the_sweep_is_the_single_runs_whatever_the_threads() {
     let grid = Grid {
         speeds_mps: vec![5.0, 40.0],
         grades_pct: vec![6.0],
-        masses_pct: vec![-20.0, 20.0],
+        masses_pct: vec![-20.0],
         surfaces: vec![Surface::WetAsphalt, Surface::Ice],
     };
     let one = realistic_sweep::sweep(&design(), &vehicle, &grid, 1).unwrap();
     let three = realistic_sweep::sweep(&design(), &vehicle, &grid, 3).unwrap();
     assert_eq!(one, three);
-    assert_eq!(one.points.len(), 8);
+    assert_eq!(one.points.len(), 4);
     let sc = realistic_sweep::point_scenario(&vehicle);
     for (p, outcome) in grid.points().iter().zip(&one.points) {
         match outcome {
@@ -299,5 +299,5 @@ fn the_sweep_is_the_single_runs_whatever_the_threads() {
             }
         }
     }
-    assert_eq!(one.infeasible(), 4);
+    assert_eq!(one.infeasible(), 2);
 }

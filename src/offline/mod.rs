@@ -1,5 +1,6 @@
 //! The offline tool's work (`imcctl`): closed-loop traces (from simulations and from candump
-//! logs), their plots, and offline replay of logs through the daemon's control loop. It sits at
+//! logs), their plots, offline replay of logs through the daemon's control loop, and the
+//! offline loop on `plant/`'s realistic vehicle ([`realistic`], [`realistic_sweep`]). It sits at
 //! the top of the layers, above `daemon/`, whose control loop it replays; nothing imports it.
 
 pub mod compare;

@@ -357,7 +357,7 @@ pub fn run(
 ) -> anyhow::Result<RealisticRun> {
     let step_ns = vehicle.internal_step_ns;
     let period_ns = secs_to_ns(design.period_s());
-    if step_ns == 0 || period_ns % step_ns != 0 || period_ns == 0 {
+    if step_ns == 0 || !period_ns.is_multiple_of(step_ns) || period_ns == 0 {
         return Err(RealisticError::Period {
             period_s: design.period_s(),
             step_s: step_ns as f64 * 1e-9,
