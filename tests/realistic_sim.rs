@@ -114,7 +114,7 @@ fn steady_drive_force_is_drag_plus_rolling_and_the_command_maps_to_it() {
 fn a_grade_adds_m_g_sin_theta_to_the_steady_force() {
     // A +1.5 % grade step at 20 s on the default vehicle at 20 m/s (set point held). A grade
     // is a force on the body, not an effort at the plant input: the speed sees it through
-    // 1 / (M_eff s + rho C_d A v), a 95 s mode at 20 m/s that Q_D (which cancels G's poles)
+    // 1 / (M_eff s + rho C_d A v), a 98 s mode at 20 m/s that Q_D (which cancels G's poles)
     // does not cancel, so the loop takes minutes to take it all up: 800 s.
     let s = Scenario::parse(
         "duration_s = 800.0\n[plant]\nmode = \"realistic\"\n[[disturbance]]\nkind = \"grade-step\"\nstart_s = 20.0\ngrade_pct = 1.5\n",
