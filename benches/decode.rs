@@ -1,6 +1,6 @@
 //! Decoding a one-hour candump log of the imcd bus end to end.
 //!
-//! Generates the log into a temporary file (WHEEL_SPEEDS, VEHICLE_DYNAMICS and ACTUATOR_CMD at
+//! Generates the log (`support/hour_log.rs`) into a temporary file (WHEEL_SPEEDS, VEHICLE_DYNAMICS and ACTUATOR_CMD at
 //! 100 Hz, CRUISE_CMD and IMCD_STATUS at 10 Hz, 1 152 000 frames), then times:
 //!
 //! 1. read + parse + decode + receive checks: `LogReader` over a `BufReader`, identifier
@@ -16,7 +16,11 @@ use std::fs::File;
 use std::io::{self, BufReader, BufWriter};
 use std::time::Instant;
 
-use imcd::can::{decode_log_csv, Dbc, Frame, LogReader, LogWriter, RxConfig, RxMonitor};
+use imcd::can::{decode_log_csv, Dbc, Frame, LogReader, RxConfig, RxMonitor};
+
+#[path = "support/hour_log.rs"]
+mod hour_log;
+use hour_log::{generate, values};
 
 const HOUR_S: u64 = 3600;
 const RUNS: usize = 3;
@@ -30,60 +34,6 @@ fn peak_rss_kib() -> Option<u64> {
         .nth(1)?
         .parse()
         .ok()
-}
-
-/// Values for message `m` at time `t` (s): smooth signals inside each DBC range.
-fn values(dbc: &Dbc, mi: usize, t: f64) -> Vec<f64> {
-    let m = &dbc.messages()[mi];
-    m.signals()
-        .iter()
-        .enumerate()
-        .map(|(i, s)| {
-            let (lo, hi) = s.range().unwrap_or((0.0, 0.0));
-            let phase = (t * 0.05 + i as f64).sin() * 0.5 + 0.5;
-            lo + phase * (hi - lo)
-        })
-        .collect()
-}
-
-fn generate(dbc: &Dbc, path: &std::path::Path) -> io::Result<u64> {
-    let mut w = LogWriter::new(BufWriter::with_capacity(1 << 16, File::create(path)?));
-    let names = [
-        "WHEEL_SPEEDS",
-        "VEHICLE_DYNAMICS",
-        "ACTUATOR_CMD",
-        "CRUISE_CMD",
-        "IMCD_STATUS",
-    ];
-    let idx: Vec<usize> = names
-        .iter()
-        .map(|n| {
-            dbc.messages()
-                .iter()
-                .position(|m| m.name() == *n)
-                .expect("message in imcd.dbc")
-        })
-        .collect();
-    let mut counters = [0u8; 5];
-    let t0_ns: u64 = 1_700_000_000_000_000_000;
-    let mut frames = 0;
-    for tick in 0..HOUR_S * 100 {
-        let t_ns = t0_ns + tick * 10_000_000;
-        for (k, &mi) in idx.iter().enumerate() {
-            let every = if k < 3 { 1 } else { 10 };
-            if tick % every != 0 {
-                continue;
-            }
-            let m = &dbc.messages()[mi];
-            let v = values(dbc, mi, tick as f64 / 100.0);
-            let f = m.encode(&v, counters[k]).expect("in-range values");
-            counters[k] = m.next_counter(counters[k]);
-            w.write_frame(t_ns + k as u64 * 100_000, "vcan0", &f)?;
-            frames += 1;
-        }
-    }
-    w.flush()?;
-    Ok(frames)
 }
 
 fn decode_checked(dbc: &Dbc, path: &std::path::Path) -> (u64, u64) {
@@ -118,7 +68,7 @@ fn main() {
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("hour.log");
     let t = Instant::now();
-    let frames = generate(&dbc, &path).expect("generate log");
+    let frames = generate(&dbc, &path, HOUR_S).expect("generate log");
     let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
     println!(
         "generated 1 h log: {frames} frames, {:.1} MiB, in {:.2} s",
