@@ -17,10 +17,12 @@
 //! step of that model needs when structural zeros are skipped), timed as a plain loop over M
 //! coefficient/value pairs into eight independent sums (so nothing but the multiply-adds
 //! bounds it), `black_box`ed so that the compiler cannot fold it away.
+//!
+//! Times are CPU time of the process (CLOCK_PROCESS_CPUTIME_ID), best of the runs: the bench
+//! machines are shared, and time spent preempted is not the loop's.
 
 use std::hint::black_box;
 use std::io::Write;
-use std::time::Instant;
 
 use anyhow::{bail, Context};
 use imcd::imc::discrete_loop::DiscreteLoop;
@@ -64,6 +66,18 @@ fn parse_args() -> anyhow::Result<Args> {
     })
 }
 
+/// CPU time of this (single-threaded) process, s.
+fn cpu_s() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime only writes the timespec it is given.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "CLOCK_PROCESS_CPUTIME_ID is available on Linux");
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
 fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
     (0..m.nrows())
         .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
@@ -78,12 +92,12 @@ fn nonzeros(m: &DMatrix<f64>) -> usize {
 fn time_simulation(design: &Design, sc: &Scenario, runs: usize) -> anyhow::Result<f64> {
     let mut best = f64::INFINITY;
     for _ in 0..runs {
-        let t = Instant::now();
+        let t = cpu_s();
         let figs = simulate_each(design, sc, |s: &Sample| -> Result<(), DesignError> {
             black_box(s);
             Ok(())
         })?;
-        best = best.min(t.elapsed().as_secs_f64());
+        best = best.min(cpu_s() - t);
         if figs.diverged_at_s.is_some() {
             bail!("the simulation diverged: no per-step figure");
         }
@@ -98,7 +112,7 @@ fn time_floor(macs: usize, steps: usize, runs: usize) -> f64 {
     let mut vals: Vec<f64> = (0..macs).map(|i| 0.5 + 1e-4 * i as f64).collect();
     let mut best = f64::INFINITY;
     for _ in 0..runs {
-        let t = Instant::now();
+        let t = cpu_s();
         for _ in 0..steps {
             // The values change from step to step in the model (its state); black_box stands
             // in for that, so the sums are recomputed each step.
@@ -116,7 +130,7 @@ fn time_floor(macs: usize, steps: usize, runs: usize) -> f64 {
             }
             black_box(acc);
         }
-        best = best.min(t.elapsed().as_secs_f64());
+        best = best.min(cpu_s() - t);
     }
     best
 }
