@@ -304,8 +304,9 @@ def main():
         raise PartError("run from the repository root (no dbc/imcd.dbc here)")
     if not os.path.isdir(args.out):
         raise PartError(f"--out {args.out}: no such directory")
-    target = os.environ.get("CARGO_TARGET_DIR") or "target"
-    bins = os.path.join(os.path.abspath(target), "release")
+    # Where cargo builds (CARGO_TARGET_DIR, build.target-dir), as cargo itself says.
+    _, meta, _ = run_child(["cargo", "metadata", "--no-deps", "--format-version", "1"])
+    bins = os.path.join(json.loads(meta)["target_directory"], "release")
     say("cargo build --release (imcctl, bench_offline_sim, bench_offline_log)")
     run_child(
         ["cargo", "build", "--release", "-q", "--bin", "imcctl",
