@@ -241,6 +241,10 @@ def render(results):
         )
         + "."
     )
+    for p in results["parts"]:
+        if p["env"]:
+            out.append("")
+            out.append(f"`{p['part']}`: " + "; ".join(f"{k}: {v}" for k, v in p["env"].items()) + ".")
     return "\n".join(out) + "\n"
 
 
@@ -282,7 +286,9 @@ def cmd_meta(argv):
     except (OSError, subprocess.CalledProcessError):
         rustc = "rustc unknown"
     commit = git("rev-parse", "--short=12", "HEAD") or "unknown"
-    if git("status", "--porcelain", "--untracked-files=no"):
+    # The bench's own outputs do not make the measured code dirty.
+    outputs = [":!bench/results.json", ":!bench/results.md", ":!BENCHMARKS.md"]
+    if git("status", "--porcelain", "--untracked-files=no", "--", ".", *outputs):
         commit += " (with uncommitted changes)"
     meta = {
         "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),

@@ -203,8 +203,8 @@ def log_figures(root, bins, scratch, log_s, runs, env):
             raise PartError(f"imcctl replay read {rep.get('frames_read')} of {frames} frames")
         return cpu, rep["ticks"]
 
-    def cantools(to):
-        with open(log, "rb") as fin, open(to, "wb") as fout:
+    def cantools(to, source=log):
+        with open(source, "rb") as fin, open(to, "wb") as fout:
             cpu, _, _ = run_child(
                 [sys.executable, "-m", "cantools", "decode", "--single-line", dbc],
                 stdin=fin, stdout=fout,
@@ -226,6 +226,13 @@ def log_figures(root, bins, scratch, log_s, runs, env):
     if lines != frames:
         raise PartError(f"cantools decode printed {lines} lines for {frames} frames")
     ct_null_s, _ = cantools(os.devnull)
+    # Its start-up (python, imports, the DBC) is in its figures, as it is when a user runs it;
+    # how much that is, on an empty log, says how far that weighs on a short (--quick) log.
+    ct_start_s, _ = cantools(os.devnull, source=os.devnull)
+    env["cantools_startup"] = (
+        f"{ct_start_s:.2f} s CPU on an empty log, included in the cantools figures "
+        f"({ct_start_s / ct_null_s * 100:.0f} % of its run to /dev/null)"
+    )
     say("log: python-can CanutilsLogReader + cantools decode_message, once")
     pc_s, pc_n, pc_versions = python_can_decode(dbc, log)
     if pc_n != frames:

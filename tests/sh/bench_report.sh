@@ -55,6 +55,7 @@ check "a figure over its floor, goal missed" has "$T/r.md" \
 check "a value goal met" has "$T/r.md" "| Group B | peak RSS | 3.4 MiB | - | - | <= 10 MiB | yes |"
 check "a large value" has "$T/r.md" "| beta extra | 1.25 M frames/s | - | - | - | - |"
 check "the machine line" has "$T/r.md" "Test CPU @ 2.10GHz, 2 cores, Linux 6.1.0-test, rustc 1.95.0"
+check "each part's environment" has "$T/r.md" "\`alpha\`: where: vcan-vm, icount; runs: 3."
 check "the table is printed" cmp -s "$T/out" "$T/r.md"
 check "BENCHMARKS keeps the text around the markers" python3 - "$T/B.md" "$T/r.md" <<'PY'
 import sys
