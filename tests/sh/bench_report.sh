@@ -133,6 +133,11 @@ set -e
 check "scripts/bench --only nosuch exits 64 (got $rc)" test "$rc" -eq 64
 check "and names the part" has "$T/e7" "--only: no part 'nosuch'"
 set +e
+scripts/bench --only "" >/dev/null 2>&1
+rc=$?
+set -e
+check "scripts/bench --only '' exits 64, it does not run every part (got $rc)" test "$rc" -eq 64
+set +e
 scripts/bench --compare "$FIX/parts/delta/delta.json" >/dev/null 2>"$T/e8"
 rc=$?
 set -e
