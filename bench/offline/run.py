@@ -329,7 +329,7 @@ def main():
         figures += sim_figures(bins, scratch, 100.0, 90.0, 3 if args.quick else 5, 3, env)
         figures += sim_figures(
             bins, scratch, 1000.0, 100.0 if args.quick else 1000.0,
-            2 if args.quick else 3, 2 if args.quick else 1, env,
+            3 if args.quick else 5, 2 if args.quick else 1, env,
         )
         figures += log_figures(
             root, bins, scratch, 300 if args.quick else 3600, 2 if args.quick else 3, env
