@@ -77,7 +77,8 @@ def check_figure(f, i):
             raise BadPart(f"{where}: 'floor' must be null or {{id, what, value}}")
         if fl["value"] != 0:
             want = f["value"] / fl["value"]
-            if not is_num(ratio) or abs(ratio - want) > 1e-6 * max(1.0, abs(want)):
+            # Parts may round the ratio they print (the contract's example has 2.43 for 34/14).
+            if not is_num(ratio) or abs(ratio - want) > max(0.0051, 0.005 * abs(want)):
                 raise BadPart(f"{where}: ratio {ratio!r} is not value / floor.value = {want:.6g}")
         elif ratio is not None:
             raise BadPart(f"{where}: a ratio over a floor of 0")

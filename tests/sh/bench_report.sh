@@ -93,7 +93,7 @@ check "BENCHMARKS gets the FAILED rows too" has "$T/B.md" "| part \`gamma\` | **
 #    in one file.
 report compare "$FIX/old.json" "$T/r.json" --as OLD.json >"$T/cmp"
 check "a changed ratio: old, new, change, values" has "$T/cmp" \
-    "| alpha.imcd.p50 | 2 | 2.43 | +21.4 % | 28 us | 34 us |"
+    "| alpha.imcd.p50 | 2 | 2.43 | +21.5 % | 28 us | 34 us |"
 check "an unchanged ratio" has "$T/cmp" "| beta.sim | 2 | 2 | +0.0 % | 80 ns/step | 80 ns/step |"
 check "a floor compares by value" has "$T/cmp" "| alpha.echo.p50 | - | - | +0.0 % (value) | 14 us | 14 us |"
 check "a figure only in the old file" has "$T/cmp" "Only in OLD.json: alpha.gone"
