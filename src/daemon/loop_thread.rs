@@ -409,10 +409,13 @@ impl LoopState {
                 overruns = overruns_total,
                 lateness_p50_us = l.p50_ns / 1000,
                 lateness_p99_us = l.p99_ns / 1000,
+                lateness_p999_us = stats.lateness.quantile_ns(0.999) / 1000,
                 lateness_max_us = l.max_ns / 1000,
                 compute_p99_us = c.p99_ns / 1000,
                 rx_channel_drops = self.rx.drops.load(Ordering::Relaxed),
                 rx_errors = self.rx.errors.load(Ordering::Relaxed),
+                // The kernel's receive-queue drops (SO_MEMINFO), read once per report.
+                rx_kernel_drops = tx.stats().rx_dropped,
                 send_drops = self.send_drops,
                 log_lines_dropped = logging::dropped_lines(),
                 state = %out.safety.state,

@@ -1,0 +1,326 @@
+//! `cargo run --release --example bench_timer_host -- --rate-hz 100 --duration-s 60`: the
+//! daemon's real run time (`imcd::daemon::run::run_on`: the receive thread, the timer-triggered
+//! control thread, the log writer) on the library's in-memory bus, closed by the emulator
+//! (`imcd::plant`, the thesis scenario) on a thread of its own, for the host half of
+//! `bench/parts/timer.sh` (the `imcd` binary only opens SocketCAN, and this kernel has none).
+//!
+//! The configuration is `systemd/imcd.toml` with the `IMCD_*` variables of the environment
+//! (and `--rate-hz`) as overrides, as `imcd` would take them. Prints one JSON line on stdout:
+//! the loop's own timing record (the histograms `imcd` logs in its "loop timing" line),
+//! the CPU time of the daemon's threads (utime + stime of every thread but the emulator's,
+//! from /proc/self/task), the process's VmHWM (the emulator's memory included: an upper bound
+//! for the daemon), and the heap allocations counted by a global allocator wrapper while the
+//! loop runs (after a warm-up), on the loop thread and on the daemon's other threads.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use imcd::can::bus::FrameId;
+use imcd::can::mem::{Clock as MemClock, MemBus, MemRx, NodeConfig};
+use imcd::can::{Bus, BusEvent, Frame, RxFilter};
+use imcd::daemon::config::{load_from, Overrides};
+use imcd::daemon::health::LoopHealth as SharedHealth;
+use imcd::daemon::loop_thread::LoopOptions;
+use imcd::daemon::run::{build_loop, run_on};
+use imcd::daemon::{logging, rt, setup};
+use imcd::plant::realtime::MonotonicClock;
+use imcd::plant::runner::{self, DeadlineClock, Inbox};
+use imcd::plant::{PlantNode, Scenario};
+
+/// Counts allocations while `COUNTING`: the loop thread's (by its kernel thread id) apart
+/// from the rest; the emulator thread marks itself and is not counted.
+struct Counting;
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static LOOP_TID: AtomicI32 = AtomicI32::new(-1);
+static LOOP_ALLOCS: AtomicU64 = AtomicU64::new(0);
+static OTHER_ALLOCS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static NOT_COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count() {
+    if !COUNTING.load(Ordering::Relaxed) || NOT_COUNTED.with(|c| c.get()) {
+        return;
+    }
+    // SAFETY: gettid takes no arguments and cannot fail.
+    let tid = unsafe { libc::gettid() };
+    if tid == LOOP_TID.load(Ordering::Relaxed) {
+        LOOP_ALLOCS.fetch_add(1, Ordering::Relaxed);
+    } else {
+        OTHER_ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        count();
+        // SAFETY: forwarding to the system allocator with the caller's layout.
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        // SAFETY: forwarding a pointer the system allocator gave out.
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        count();
+        // SAFETY: forwarding to the system allocator.
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static A: Counting = Counting;
+
+/// The in-memory bus stamps frames with CLOCK_MONOTONIC, so receive times need no mapping.
+struct Mono;
+impl MemClock for Mono {
+    fn now_ns(&self) -> u64 {
+        imcd::daemon::clock::now_ns()
+    }
+}
+fn same_clock(t_ns: u64) -> u64 {
+    t_ns
+}
+
+/// The emulator's inbox: frames stamped with the emulator's run time (as `imcd-plant`'s
+/// receive thread does), counting the ACTUATOR_CMD frames seen while allocations are counted.
+struct PlantInbox {
+    rx: MemRx,
+    clock: MonotonicClock,
+    actuator_id: u32,
+    counted_cmds: Arc<AtomicU64>,
+}
+
+impl Inbox for PlantInbox {
+    fn drain(&mut self, sink: &mut dyn FnMut(u64, Frame)) {
+        while let Some(ev) = self.rx.try_recv() {
+            if let BusEvent::Frame(r) = ev {
+                if r.frame.id() == self.actuator_id && COUNTING.load(Ordering::Relaxed) {
+                    self.counted_cmds.fetch_add(1, Ordering::Relaxed);
+                }
+                sink(self.clock.now_ns(), r.frame);
+            }
+        }
+    }
+}
+
+struct Args {
+    rate_hz: f64,
+    duration_s: f64,
+}
+
+fn args() -> anyhow::Result<Args> {
+    let mut a = Args {
+        rate_hz: 100.0,
+        duration_s: 60.0,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(k) = it.next() {
+        let v = it.next().with_context(|| format!("{k} needs a value"))?;
+        let x: f64 = v.parse().with_context(|| format!("{k} {v}: not a number"))?;
+        match k.as_str() {
+            "--rate-hz" => a.rate_hz = x,
+            "--duration-s" => a.duration_s = x,
+            _ => bail!("unknown argument {k} (--rate-hz HZ --duration-s S)"),
+        }
+    }
+    if !(a.duration_s >= 2.0) {
+        bail!("--duration-s must be at least 2");
+    }
+    Ok(a)
+}
+
+/// utime + stime (clock ticks) of every thread of this process but those named `skip`.
+fn cpu_ticks_except(skip: &str) -> anyhow::Result<u64> {
+    let mut sum = 0;
+    for e in std::fs::read_dir("/proc/self/task")? {
+        let dir = e?.path();
+        let Ok(comm) = std::fs::read_to_string(dir.join("comm")) else {
+            continue; // the thread ended meanwhile
+        };
+        if comm.trim() == skip {
+            continue;
+        }
+        let Ok(stat) = std::fs::read_to_string(dir.join("stat")) else {
+            continue;
+        };
+        sum += utime_stime(&stat).context("a /proc stat line")?;
+    }
+    Ok(sum)
+}
+
+/// utime + stime from a /proc/.../stat line (fields 14 and 15, after the parenthesised name).
+fn utime_stime(stat: &str) -> Option<u64> {
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+}
+
+fn tid_named(name: &str) -> Option<i32> {
+    std::fs::read_dir("/proc/self/task").ok()?.find_map(|e| {
+        let dir = e.ok()?.path();
+        let comm = std::fs::read_to_string(dir.join("comm")).ok()?;
+        (comm.trim() == name).then(|| dir.file_name()?.to_str()?.parse().ok())?
+    })
+}
+
+fn status_kib(key: &str) -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    s.lines()
+        .find_map(|l| l.strip_prefix(key))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+}
+
+const PLANT_THREAD: &str = "bench-plant";
+
+fn main() -> std::process::ExitCode {
+    match bench() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("bench_timer_host: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn bench() -> anyhow::Result<()> {
+    let a = args()?;
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let mut env: Vec<(String, String)> = vec![(
+        "IMCD_BUS__DBC_PATH".into(),
+        root.join("dbc/imcd.dbc").display().to_string(),
+    )];
+    env.extend(std::env::vars().filter(|(k, _)| k.starts_with("IMCD_")));
+    env.push(("IMCD_LOOP__RATE_HZ".into(), a.rate_hz.to_string()));
+    let cfg = load_from(&root.join("systemd/imcd.toml"), env, &Overrides::default())?;
+    let prepared = setup::prepare(&cfg)?;
+    let _log = logging::init(cfg.telemetry.log_format, 0)?;
+    let (dbc, lp) = build_loop(&cfg, &prepared)?;
+    if cfg.run_loop.mlockall {
+        rt::lock_memory_or_warn();
+    }
+
+    let bus = MemBus::with_clock(Mono);
+    // The daemon's node, filtered to the IDs it consumes as its SocketCAN socket is.
+    let ids = lp
+        .inputs()
+        .receive_ids()
+        .iter()
+        .map(|&(id, ext)| {
+            if ext {
+                FrameId::extended(id)
+            } else {
+                FrameId::standard(id)
+            }
+        })
+        .collect();
+    let daemon_node = bus.node(NodeConfig {
+        filter: RxFilter::Ids(ids),
+        ..NodeConfig::default()
+    });
+
+    let mut scenario = Scenario::from_file(root.join("scenarios/thesis.toml"))?;
+    // The scenario's own events stay within the run; the run is stopped from here.
+    scenario.duration_s = scenario.duration_s.max(a.duration_s + 30.0);
+    let mut plant = PlantNode::new(&scenario, &dbc)?;
+    let (act_id, act_ext) = plant.actuator_id();
+    let act_fid = if act_ext {
+        FrameId::extended(act_id)
+    } else {
+        FrameId::standard(act_id)
+    };
+    let (plant_tx, plant_rx) = bus
+        .node(NodeConfig {
+            filter: RxFilter::Ids(vec![act_fid]),
+            ..NodeConfig::default()
+        })
+        .split();
+    let counted_cmds = Arc::new(AtomicU64::new(0));
+    let plant_stop = Arc::new(AtomicBool::new(false));
+    let (ps, cc) = (plant_stop.clone(), counted_cmds.clone());
+    let plant_thread = std::thread::Builder::new()
+        .name(PLANT_THREAD.into())
+        .spawn(move || {
+            NOT_COUNTED.with(|c| c.set(true));
+            let mut clock = MonotonicClock::start();
+            let mut inbox = PlantInbox {
+                rx: plant_rx,
+                clock,
+                actuator_id: act_id,
+                counted_cmds: cc,
+            };
+            let _ = clock.now_ns();
+            runner::run(&mut plant, &plant_tx, &mut inbox, &mut clock, &ps, &mut |_| {})
+        })?;
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let opts = LoopOptions::from_config(&cfg);
+    let st = stop.clone();
+    let daemon = std::thread::spawn(move || {
+        run_on(
+            daemon_node,
+            lp,
+            &opts,
+            same_clock,
+            st,
+            Arc::new(SharedHealth::new()),
+        )
+    });
+
+    let t0 = Instant::now();
+    let warmup = Duration::from_secs_f64((a.duration_s / 10.0).clamp(1.0, 5.0));
+    std::thread::sleep(warmup);
+    LOOP_TID.store(
+        tid_named("imcd-loop").context("no imcd-loop thread")?,
+        Ordering::Relaxed,
+    );
+    let cpu0 = cpu_ticks_except(PLANT_THREAD)?;
+    let w0 = Instant::now();
+    COUNTING.store(true, Ordering::Relaxed);
+    std::thread::sleep(Duration::from_secs_f64(a.duration_s).saturating_sub(t0.elapsed()));
+    COUNTING.store(false, Ordering::Relaxed);
+    let window_s = w0.elapsed().as_secs_f64();
+    let cpu1 = cpu_ticks_except(PLANT_THREAD)?;
+    let hwm_kib = status_kib("VmHWM:").context("no VmHWM in /proc/self/status")?;
+    stop.store(true, Ordering::Release);
+    let report = daemon
+        .join()
+        .map_err(|_| anyhow::anyhow!("the daemon thread panicked"))??;
+    plant_stop.store(true, Ordering::SeqCst);
+    let plant_run = plant_thread
+        .join()
+        .map_err(|_| anyhow::anyhow!("the emulator thread panicked"))?;
+
+    // SAFETY: sysconf takes a constant name.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    let s = &report.stats;
+    let us = |ns: u64| ns as f64 / 1000.0;
+    let out = serde_json::json!({
+        "rate_hz": a.rate_hz,
+        "duration_s": t0.elapsed().as_secs_f64(),
+        "ticks": s.ticks,
+        "overruns": s.overruns,
+        "lateness_p50_us": us(s.lateness.quantile_ns(0.5)),
+        "lateness_p99_us": us(s.lateness.quantile_ns(0.99)),
+        "lateness_p999_us": us(s.lateness.quantile_ns(0.999)),
+        "lateness_max_us": us(s.lateness.max_ns()),
+        "compute_p99_us": us(s.compute.quantile_ns(0.99)),
+        "cpu_window_s": window_s,
+        "cpu_pct_of_core": (cpu1 - cpu0) as f64 / hz / window_s * 100.0,
+        "clk_tck": hz,
+        "vmhwm_kib": hwm_kib,
+        "mlockall": cfg.run_loop.mlockall,
+        "allocs_loop_thread": LOOP_ALLOCS.load(Ordering::Relaxed),
+        "allocs_other_daemon_threads": OTHER_ALLOCS.load(Ordering::Relaxed),
+        "ticks_counted": counted_cmds.load(Ordering::Relaxed),
+        "plant_late_wakeups": plant_run.late_wakeups,
+        "log_lines_dropped": logging::dropped_lines(),
+    });
+    println!("{out}");
+    Ok(())
+}
