@@ -1,0 +1,94 @@
+#!/usr/bin/env bash
+# bench/timer/vm.sh OUT BIN TOOLS DUR_100 DUR_1K DUR_LOAD: the VM half of bench/parts/timer.sh,
+# run inside scripts/vcan-vm (real time, not --icount) where vcan0 exists. Three phases, one
+# after the other: imcd (timer trigger) with imcd-plant on vcan0 at 100 Hz, the same at 1 kHz,
+# and 100 Hz again under load (a full-rate cangen of a foreign ID, full-rate cangens of the
+# consumed IDs with random payload, so a wrong CRC, and a busy loop at nice 19). In each phase
+# the bare clock_nanosleep loop (TOOLS/bare_loop) runs at the same rate at the same time, as
+# the floor. imcd is started by TOOLS/notify_exec (exec to READY=1 and to the first
+# ACTUATOR_CMD). Leaves per phase in OUT: NAME.notify, NAME.imcd.log (JSON lines),
+# NAME.plant.log, NAME.bare.json, NAME.proc (CPU ticks and VmHWM of imcd and the emulator
+# over the measuring window).
+set -euo pipefail
+OUT=$1 BIN=$2 TOOLS=$3 DUR_100=$4 DUR_1K=$5 DUR_LOAD=$6
+cd "$(dirname "$0")/../.."
+CLK_TCK=$(getconf CLK_TCK)
+PIDS=()
+cleanup() { kill "${PIDS[@]}" 2>/dev/null || true; }
+trap cleanup EXIT
+
+ticks_of() { # utime + stime of a process (all its threads), clock ticks
+    awk '{ sub(/^.*\) /, ""); print $12 + $13 }' "/proc/$1/stat"
+}
+hwm_of() { awk '/^VmHWM:/ { print $2 }' "/proc/$1/status"; }
+uptime_s() { awk '{ print $1 }' /proc/uptime; }
+
+phase() { # phase NAME RATE_HZ DURATION_S LOAD(0|1)
+    local name=$1 rate=$2 dur=$3 load=$4
+    local stale=$((rate * 3 / 10)) loads=()
+    if ((load)); then
+        # Foreign ID at full rate (no receive filter of imcd's passes it), the consumed IDs
+        # (CRUISE_CMD 0x110, WHEEL_SPEEDS 0x200, VEHICLE_DYNAMICS 0x210) with random payload,
+        # so their CRC is wrong (1 in 256 right by chance), and a CPU hog at the lowest priority.
+        cangen vcan0 -g 0 -i -I 5A5 -L 8 -D r & loads+=($!)
+        cangen vcan0 -g 0 -i -I 210 -L 8 -D r & loads+=($!)
+        cangen vcan0 -g 0 -i -I 200 -L 8 -D r & loads+=($!)
+        cangen vcan0 -g 0 -i -I 110 -L 4 -D r & loads+=($!)
+        nice -n 19 bash -c 'while :; do :; done' & loads+=($!)
+        PIDS+=("${loads[@]}")
+        sleep 1
+    fi
+    # The overrides of scripts/demo-bus (the VM stalls processes for up to ~160 ms): staleness
+    # after 300 ms, a raised loop-health limit; JSON log lines, the loop timing line every 1 s.
+    env IMCD_BUS__INTERFACE=vcan0 IMCD_BUS__DBC_PATH=dbc/imcd.dbc \
+        IMCD_BUS__STALE_PERIODS=$stale IMCD_BUS__CRUISE_STALE_PERIODS=$stale \
+        IMCD_LOOP__RATE_HZ=$rate IMCD_LOOP__MLOCKALL=false IMCD_LOOP__OVERRUN_LIMIT=50 \
+        IMCD_TELEMETRY__LOG_FORMAT=json IMCD_TELEMETRY__LOOP_REPORT_PERIOD_S=1 \
+        "$TOOLS/notify_exec" "$OUT/$name.notify" "/tmp/imcd-notify-$name" vcan0 100 -- \
+        "$BIN/imcd" --config systemd/imcd.toml 2>"$OUT/$name.imcd.log" &
+    local launcher=$! imcd="" t0
+    PIDS+=("$launcher")
+    for _ in $(seq 300); do
+        grep -q '^first_cmd_ms' "$OUT/$name.notify" 2>/dev/null && break
+        kill -0 "$launcher" 2>/dev/null || break
+        sleep 0.1
+    done
+    grep -q '^first_cmd_ms' "$OUT/$name.notify" || {
+        echo "vm.sh: $name: imcd sent no ACTUATOR_CMD; its log:" >&2
+        tail -5 "$OUT/$name.imcd.log" >&2
+        return 1
+    }
+    imcd=$(awk '$1 == "pid" { print $2 }' "$OUT/$name.notify")
+    "$BIN/imcd-plant" --scenario scenarios/thesis.toml --interface vcan0 \
+        2>"$OUT/$name.plant.log" &
+    local plant=$!
+    PIDS+=("$plant")
+    sleep 0.5
+    local c0 p0 u0 c1 p1 u1
+    c0=$(ticks_of "$imcd") p0=$(ticks_of "$plant") u0=$(uptime_s)
+    "$TOOLS/bare_loop" $((1000000000 / rate)) "$dur" >"$OUT/$name.bare.json"
+    c1=$(ticks_of "$imcd") p1=$(ticks_of "$plant") u1=$(uptime_s)
+    {
+        echo "clk_tck $CLK_TCK"
+        echo "window_s $(awk -v a="$u0" -v b="$u1" 'BEGIN { print b - a }')"
+        echo "imcd_ticks $((c1 - c0))"
+        echo "plant_ticks $((p1 - p0))"
+        echo "imcd_hwm_kib $(hwm_of "$imcd")"
+        echo "plant_hwm_kib $(hwm_of "$plant")"
+    } >"$OUT/$name.proc"
+    if ((load)); then
+        kill "${loads[@]}" 2>/dev/null || true
+        wait "${loads[@]}" 2>/dev/null || true
+    fi
+    kill -TERM "$plant" 2>/dev/null || true
+    wait "$plant" 2>/dev/null || true
+    kill -TERM "$imcd"
+    local rc=0
+    wait "$launcher" || rc=$?
+    echo "imcd_exit $rc" >>"$OUT/$name.proc"
+    echo "[vm.sh] $name done (imcd exit $rc)" >&2
+}
+
+phase vm100 100 "$DUR_100" 0
+phase vm1k 1000 "$DUR_1K" 0
+phase vmload 100 "$DUR_LOAD" 1
