@@ -14,7 +14,8 @@
 #   next to what else runs, so they barely disturb each other).
 # - The host phases run while the VM runs (the budget: 5 min full, 60 s quick); the VM's QEMU
 #   is part of the host load both the example and its floor see.
-# Full: 60 s per phase. --quick: 10 s per host phase, 8 s per VM phase (said in the JSON).
+# Full: 60 s per phase. --quick: 10 s per host phase, 8 s per VM phase at 100 Hz, 5 s at 1 kHz
+# (said in the JSON).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 QUICK=0 OUT=""
@@ -34,7 +35,7 @@ done
 mkdir -p "$OUT"
 OUT=$(realpath "$OUT")
 T_START=$(date +%s.%N)
-if ((QUICK)); then HOST_S=10 VM_S=8; else HOST_S=60 VM_S=60; fi
+if ((QUICK)); then HOST_S=10 VM_S=8 VM_1K_S=5; else HOST_S=60 VM_S=60 VM_1K_S=60; fi
 log() { echo "[timer] $*" >&2; }
 
 TGT=$(realpath -m "${CARGO_TARGET_DIR:-target}")
@@ -50,9 +51,9 @@ gcc -O2 -Wall -o "$WORK/tools/notify_exec" bench/timer/notify_exec.c
 BUILD_S=$(awk -v a="$T_BUILD" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
 LOAD_BEFORE=$(cut -d' ' -f1-3 /proc/loadavg)
 
-log "VM phases: 100 Hz, 1 kHz, 100 Hz under load, ${VM_S} s each"
+log "VM phases: 100 Hz ${VM_S} s, 1 kHz ${VM_1K_S} s, 100 Hz under load ${VM_S} s"
 scripts/vcan-vm -w "$WORK/vm" -t 600 -- bench/timer/vm.sh "$WORK/vm" "$BIN" "$WORK/tools" \
-    "$VM_S" "$VM_S" "$VM_S" >"$WORK/vm.txt" 2>&1 &
+    "$VM_S" "$VM_1K_S" "$VM_S" >"$WORK/vm.txt" 2>&1 &
 VM_PID=$!
 
 host_phase() { # host_phase NAME RATE_HZ [VAR=VALUE...]
@@ -79,9 +80,9 @@ fi
 ((rc == 0)) || exit 1
 SECONDS_RUN=$(awk -v a="$T_START" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
 
-python3 - "$WORK" "$OUT/timer.json" "$QUICK" "$SECONDS_RUN" "$HOST_S" "$VM_S" "$BUILD_S" "$LOAD_BEFORE" <<'PY'
+python3 - "$WORK" "$OUT/timer.json" "$QUICK" "$SECONDS_RUN" "$HOST_S" "$VM_S" "$VM_1K_S" "$BUILD_S" "$LOAD_BEFORE" <<'PY'
 import json, sys, os
-work, out, quick, seconds, host_s, vm_s, build_s, load_before = sys.argv[1:]
+work, out, quick, seconds, host_s, vm_s, vm_1k_s, build_s, load_before = sys.argv[1:]
 quick = quick == "1"
 
 def fail(msg):
@@ -149,16 +150,19 @@ def timing(prefix, group, imcd, bare, rate_name, overrun_goal, p99_goal):
 env = {
     "where": "host: examples/bench_timer_host (the daemon's run_on, in-memory bus, emulator thread); "
              "VM: scripts/vcan-vm real time (TCG, 1 vCPU, not icount), imcd + imcd-plant binaries on vcan0",
-    "durations": f"host {host_s} s per phase, VM {vm_s} s per phase" + (" (--quick: shorter than the 60 s of the issue)" if quick else ""),
+    "durations": f"host {host_s} s per phase; VM {vm_s} s at 100 Hz (each), {vm_1k_s} s at 1 kHz, plus start and stop"
+                 + (" (--quick: shorter than the 60 s of the issue)" if quick else ""),
     "floor": "bench/timer/bare_loop.c at the same rate, run at the same time as imcd in each phase (shared host: "
-             "a run one after the other would see another load); same skip rule as imcd's ticker",
+             "a run one after the other would see another load), from the example's start to its end on the host, from "
+             "imcd's first ACTUATOR_CMD to its SIGTERM in the VM; same skip rule as imcd's ticker",
     "schedule": "the host phases (100 Hz, then 1 kHz) run while the VM runs its three phases one after the other",
     "percentiles": "nearest rank ceil(q n); imcd's are its histogram's bucket upper edges (at most 12.5 % above the true value, "
                    "and the VM log line truncates to whole us), the floor's exact; *_bucket values of the floor in floor_bucketed",
     "host_config": "systemd/imcd.toml as shipped (mlockall = true, stale_periods 5; at 1 kHz 20/200 periods, the DBC check's minimum)",
     "vm_config": "scripts/demo-bus overrides: stale after 300 ms, overrun_limit 50, mlockall = false; loop_report_period_s = 1, log json",
     "load": "VM phase under load: cangen -g 0 -i of foreign ID 0x5A5 and of each consumed ID (0x110, 0x200, 0x210, random payload: "
-            "wrong CRC) all at once, plus a busy loop at nice 19 in the VM; nothing extra on the host (2 cores shared by other work)",
+            "wrong CRC) all at once, plus a busy loop at nice 19 in the VM, started once imcd sent its first command and the "
+            "emulator was started; nothing extra on the host (2 cores shared by other work: the other helpers' VMs load it anyway)",
     "host_load_before": load_before,
     "build_s": f"{build_s} (cargo build --release --bins --example bench_timer_host + gcc; included in seconds)",
     "cpu": "utime + stime over the measuring window / wall time (CLK_TCK ticks); host: the daemon's threads in the example "

@@ -1,8 +1,9 @@
-/* bare_loop PERIOD_NS DURATION_S: the floor of imcd's timer loop. A thread doing nothing but
+/* bare_loop PERIOD_NS MAX_DURATION_S: the floor of imcd's timer loop. A thread doing nothing but
  * clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME) to absolute deadlines one period apart,
  * with imcd's skip rule (src/daemon/ticker.rs): a wake-up whole periods late skips those
  * deadlines and counts them as overruns; lateness is wake - deadline of the tick that runs.
- * Prints one JSON line on stdout: exact nearest-rank percentiles (rank ceil(q n), as imcd's
+ * Runs for MAX_DURATION_S or until SIGTERM/SIGINT, whichever comes first (so it can span exactly
+ * the life of the loop it is the floor of). Prints one JSON line on stdout: exact nearest-rank percentiles (rank ceil(q n), as imcd's
  * histogram uses) of every tick's lateness, and the same percentiles rounded up to the upper
  * edge of imcd's log-linear bucket (src/daemon/histogram.rs: at most 12.5 % above), so both
  * ways of comparing are visible. */
@@ -13,6 +14,14 @@
 #include <string.h>
 #include <time.h>
 #include <math.h>
+#include <signal.h>
+
+static volatile sig_atomic_t stop_requested = 0;
+
+static void on_stop(int sig) {
+    (void)sig;
+    stop_requested = 1;
+}
 
 static uint64_t now_ns(void) {
     struct timespec ts;
@@ -22,7 +31,7 @@ static uint64_t now_ns(void) {
 
 static void sleep_until(uint64_t t) {
     struct timespec ts = {.tv_sec = (time_t)(t / 1000000000ull), .tv_nsec = (long)(t % 1000000000ull)};
-    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) != 0) {
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) != 0 && !stop_requested) {
     }
 }
 
@@ -49,7 +58,7 @@ static uint64_t rank_q(const uint64_t *s, size_t n, double q) {
 
 int main(int argc, char **argv) {
     if (argc != 3) {
-        fprintf(stderr, "usage: bare_loop PERIOD_NS DURATION_S\n");
+        fprintf(stderr, "usage: bare_loop PERIOD_NS MAX_DURATION_S\n");
         return 2;
     }
     char *end;
@@ -70,11 +79,15 @@ int main(int argc, char **argv) {
         return 1;
     }
     memset(lat, 0, cap * sizeof *lat); /* touched now, not on the first ticks */
+    struct sigaction sa = {.sa_handler = on_stop};
+    sigaction(SIGTERM, &sa, NULL);
+    sigaction(SIGINT, &sa, NULL);
     uint64_t start = now_ns(), stop = start + (uint64_t)(dur * 1e9);
     uint64_t deadline = start + period, overruns = 0;
     size_t n = 0;
     while (deadline <= stop && n < cap) {
         sleep_until(deadline);
+        if (stop_requested) break;
         uint64_t wake = now_ns();
         uint64_t skipped = wake > deadline ? (wake - deadline) / period : 0;
         deadline += skipped * period;
@@ -91,7 +104,8 @@ int main(int argc, char **argv) {
     qsort(lat, n, sizeof *lat, cmp_u64);
     double q[4] = {0.5, 0.99, 0.999, 1.0};
     const char *name[4] = {"p50", "p99", "p999", "max"};
-    printf("{\"period_ns\": %llu, \"n\": %zu, \"overruns\": %llu", (unsigned long long)period, n,
+    double ran_s = (now_ns() - start) / 1e9;
+    printf("{\"period_ns\": %llu, \"ran_s\": %.3f, \"n\": %zu, \"overruns\": %llu", (unsigned long long)period, ran_s, n,
            (unsigned long long)overruns);
     for (int i = 0; i < 4; i++)
         printf(", \"%s_us\": %.3f", name[i], rank_q(lat, n, q[i]) / 1000.0);

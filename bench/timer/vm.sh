@@ -5,8 +5,8 @@
 # and 100 Hz again under load (a full-rate cangen of a foreign ID, full-rate cangens of the
 # consumed IDs with random payload, so a wrong CRC, and a busy loop at nice 19). In each phase
 # the bare clock_nanosleep loop (TOOLS/bare_loop) runs at the same rate at the same time, as
-# the floor. imcd is started by TOOLS/notify_exec (exec to READY=1 and to the first
-# ACTUATOR_CMD). Leaves per phase in OUT: NAME.notify, NAME.imcd.log (JSON lines),
+# the floor, from imcd's first command to its stop. imcd is started by TOOLS/notify_exec (exec
+# to READY=1 and to the first ACTUATOR_CMD). Leaves per phase in OUT: NAME.notify, NAME.imcd.log (JSON lines),
 # NAME.plant.log, NAME.bare.json, NAME.proc (CPU ticks and VmHWM of imcd and the emulator
 # over the measuring window).
 set -euo pipefail
@@ -17,27 +17,36 @@ PIDS=()
 cleanup() { kill "${PIDS[@]}" 2>/dev/null || true; }
 trap cleanup EXIT
 
-ticks_of() { # utime + stime of a process (all its threads), clock ticks
-    awk '{ sub(/^.*\) /, ""); print $12 + $13 }' "/proc/$1/stat"
+# Read with bash builtins only: under a flood every fork and exec in the one-vCPU VM takes long.
+ticks_of() { # ticks_of PID VAR: utime + stime of a process (all its threads), clock ticks
+    local line f
+    read -r line <"/proc/$1/stat"
+    read -ra f <<<"${line##*) }"
+    printf -v "$2" %d $((f[11] + f[12]))
 }
-hwm_of() { awk '/^VmHWM:/ { print $2 }' "/proc/$1/status"; }
-uptime_s() { awk '{ print $1 }' /proc/uptime; }
+hwm_of() { # hwm_of PID VAR: VmHWM, KiB
+    local k v _u
+    while read -r k v _u; do
+        if [[ $k == VmHWM: ]]; then printf -v "$2" %s "$v"; fi
+    done <"/proc/$1/status"
+}
+uptime_of() { # uptime_of VAR: seconds since boot
+    local u _i
+    read -r u _i </proc/uptime
+    printf -v "$1" %s "$u"
+}
+has_key() { # has_key FILE KEY
+    local k _v
+    [[ -f $1 ]] || return 1
+    while read -r k _v; do
+        if [[ $k == "$2" ]]; then return 0; fi
+    done <"$1"
+    return 1
+}
 
 phase() { # phase NAME RATE_HZ DURATION_S LOAD(0|1)
     local name=$1 rate=$2 dur=$3 load=$4
     local stale=$((rate * 3 / 10)) loads=()
-    if ((load)); then
-        # Foreign ID at full rate (no receive filter of imcd's passes it), the consumed IDs
-        # (CRUISE_CMD 0x110, WHEEL_SPEEDS 0x200, VEHICLE_DYNAMICS 0x210) with random payload,
-        # so their CRC is wrong (1 in 256 right by chance), and a CPU hog at the lowest priority.
-        cangen vcan0 -g 0 -i -I 5A5 -L 8 -D r & loads+=($!)
-        cangen vcan0 -g 0 -i -I 210 -L 8 -D r & loads+=($!)
-        cangen vcan0 -g 0 -i -I 200 -L 8 -D r & loads+=($!)
-        cangen vcan0 -g 0 -i -I 110 -L 4 -D r & loads+=($!)
-        nice -n 19 bash -c 'while :; do :; done' & loads+=($!)
-        PIDS+=("${loads[@]}")
-        sleep 1
-    fi
     # The overrides of scripts/demo-bus (the VM stalls processes for up to ~160 ms): staleness
     # after 300 ms, a raised loop-health limit; JSON log lines, the loop timing line every 1 s.
     env IMCD_BUS__INTERFACE=vcan0 IMCD_BUS__DBC_PATH=dbc/imcd.dbc \
@@ -46,47 +55,72 @@ phase() { # phase NAME RATE_HZ DURATION_S LOAD(0|1)
         IMCD_TELEMETRY__LOG_FORMAT=json IMCD_TELEMETRY__LOOP_REPORT_PERIOD_S=1 \
         "$TOOLS/notify_exec" "$OUT/$name.notify" "/tmp/imcd-notify-$name" vcan0 100 -- \
         "$BIN/imcd" --config systemd/imcd.toml 2>"$OUT/$name.imcd.log" &
-    local launcher=$! imcd="" t0
+    local launcher=$! imcd="" i
     PIDS+=("$launcher")
-    for _ in $(seq 300); do
-        grep -q '^first_cmd_ms' "$OUT/$name.notify" 2>/dev/null && break
+    for ((i = 0; i < 600; i++)); do
+        has_key "$OUT/$name.notify" first_cmd_ms && break
         kill -0 "$launcher" 2>/dev/null || break
         sleep 0.1
     done
-    grep -q '^first_cmd_ms' "$OUT/$name.notify" || {
+    has_key "$OUT/$name.notify" first_cmd_ms || {
         echo "vm.sh: $name: imcd sent no ACTUATOR_CMD; its log:" >&2
         tail -5 "$OUT/$name.imcd.log" >&2
         return 1
     }
-    imcd=$(awk '$1 == "pid" { print $2 }' "$OUT/$name.notify")
+    local k v
+    while read -r k v; do
+        if [[ $k == pid ]]; then imcd=$v; fi
+    done <"$OUT/$name.notify"
+    # imcd's loop runs from here: the floor runs from here to imcd's stop, so both cover the
+    # same stretch of time (imcd's last loop timing line is at most 1 s before its stop).
+    "$TOOLS/bare_loop" $((1000000000 / rate)) 3600 >"$OUT/$name.bare.json" &
+    local bare=$!
+    PIDS+=("$bare")
     "$BIN/imcd-plant" --scenario scenarios/thesis.toml --interface vcan0 \
         2>"$OUT/$name.plant.log" &
     local plant=$!
     PIDS+=("$plant")
+    if ((load)); then
+        # Started once imcd and the emulator run (start-up under the flood is not what is
+        # measured, and takes many times longer). A foreign ID at full rate (imcd's receive
+        # filter drops it in the kernel), the consumed IDs (CRUISE_CMD 0x110, WHEEL_SPEEDS
+        # 0x200, VEHICLE_DYNAMICS 0x210) at full rate with random payload, so a wrong CRC (1 in
+        # 256 right by chance), and a CPU hog at the lowest priority.
+        cangen vcan0 -g 0 -i -I 5A5 -L 8 -D r & loads+=($!)
+        cangen vcan0 -g 0 -i -I 210 -L 8 -D r & loads+=($!)
+        cangen vcan0 -g 0 -i -I 200 -L 8 -D r & loads+=($!)
+        cangen vcan0 -g 0 -i -I 110 -L 4 -D r & loads+=($!)
+        nice -n 19 bash -c 'while :; do :; done' & loads+=($!)
+        PIDS+=("${loads[@]}")
+    fi
     sleep 0.5
-    local c0 p0 u0 c1 p1 u1
-    c0=$(ticks_of "$imcd") p0=$(ticks_of "$plant") u0=$(uptime_s)
-    "$TOOLS/bare_loop" $((1000000000 / rate)) "$dur" >"$OUT/$name.bare.json"
-    c1=$(ticks_of "$imcd") p1=$(ticks_of "$plant") u1=$(uptime_s)
+    local c0 p0 u0 c1 p1 u1 hi hp
+    ticks_of "$imcd" c0; ticks_of "$plant" p0; uptime_of u0
+    sleep "$dur"
+    ticks_of "$imcd" c1; ticks_of "$plant" p1; uptime_of u1
+    hwm_of "$imcd" hi; hwm_of "$plant" hp
+    if ((load)); then
+        # Before imcd's stop: its safe command must find room in the transmit queue.
+        kill "${loads[@]}" 2>/dev/null || true
+        wait "${loads[@]}" 2>/dev/null || true
+    fi
+    kill -TERM "$imcd" "$bare"
+    local rc=0
+    wait "$launcher" || rc=$?
+    wait "$bare" || rc=1
+    kill -TERM "$plant" 2>/dev/null || true
+    wait "$plant" 2>/dev/null || true
     {
         echo "clk_tck $CLK_TCK"
         echo "window_s $(awk -v a="$u0" -v b="$u1" 'BEGIN { print b - a }')"
         echo "imcd_ticks $((c1 - c0))"
         echo "plant_ticks $((p1 - p0))"
-        echo "imcd_hwm_kib $(hwm_of "$imcd")"
-        echo "plant_hwm_kib $(hwm_of "$plant")"
+        echo "imcd_hwm_kib $hi"
+        echo "plant_hwm_kib $hp"
+        echo "imcd_exit $rc"
     } >"$OUT/$name.proc"
-    if ((load)); then
-        kill "${loads[@]}" 2>/dev/null || true
-        wait "${loads[@]}" 2>/dev/null || true
-    fi
-    kill -TERM "$plant" 2>/dev/null || true
-    wait "$plant" 2>/dev/null || true
-    kill -TERM "$imcd"
-    local rc=0
-    wait "$launcher" || rc=$?
-    echo "imcd_exit $rc" >>"$OUT/$name.proc"
-    echo "[vm.sh] $name done (imcd exit $rc)" >&2
+    uptime_of u1
+    echo "[vm.sh] $name done (imcd exit $rc) at uptime $u1 s" >&2
 }
 
 phase vm100 100 "$DUR_100" 0
