@@ -122,14 +122,16 @@ fn args() -> anyhow::Result<Args> {
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
         let v = it.next().with_context(|| format!("{k} needs a value"))?;
-        let x: f64 = v.parse().with_context(|| format!("{k} {v}: not a number"))?;
+        let x: f64 = v
+            .parse()
+            .with_context(|| format!("{k} {v}: not a number"))?;
         match k.as_str() {
             "--rate-hz" => a.rate_hz = x,
             "--duration-s" => a.duration_s = x,
             _ => bail!("unknown argument {k} (--rate-hz HZ --duration-s S)"),
         }
     }
-    if !(a.duration_s >= 2.0) {
+    if a.duration_s.is_nan() || a.duration_s < 2.0 {
         bail!("--duration-s must be at least 2");
     }
     Ok(a)
@@ -255,7 +257,14 @@ fn bench() -> anyhow::Result<()> {
                 counted_cmds: cc,
             };
             let _ = clock.now_ns();
-            runner::run(&mut plant, &plant_tx, &mut inbox, &mut clock, &ps, &mut |_| {})
+            runner::run(
+                &mut plant,
+                &plant_tx,
+                &mut inbox,
+                &mut clock,
+                &ps,
+                &mut |_| {},
+            )
         })?;
 
     let stop = Arc::new(AtomicBool::new(false));

@@ -46,7 +46,10 @@ fn the_loop_timing_line_reports_p999_and_receive_drops() {
     let max = last["lateness_max_us"].as_u64().unwrap();
     assert!(p99 <= p999 && p999 <= max, "{last}");
     let drops = last["rx_kernel_drops"].as_u64().expect("rx_kernel_drops");
-    assert!(drops > 0, "the bursts overflow a 4-frame receive queue: {last}");
+    assert!(
+        drops > 0,
+        "the bursts overflow a 4-frame receive queue: {last}"
+    );
 }
 
 #[test]
