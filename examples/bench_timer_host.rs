@@ -42,6 +42,9 @@ static OTHER_ALLOCS: AtomicU64 = AtomicU64::new(0);
 thread_local! {
     static NOT_COUNTED: Cell<bool> = const { Cell::new(false) };
 }
+/// With `BENCH_ALLOC_BACKTRACE=1`: where the loop thread's first counted allocation came from.
+static WANT_BACKTRACE: AtomicBool = AtomicBool::new(false);
+static FIRST_LOOP_ALLOC: std::sync::OnceLock<String> = std::sync::OnceLock::new();
 
 fn count() {
     if !COUNTING.load(Ordering::Relaxed) || NOT_COUNTED.with(|c| c.get()) {
@@ -51,6 +54,13 @@ fn count() {
     let tid = unsafe { libc::gettid() };
     if tid == LOOP_TID.load(Ordering::Relaxed) {
         LOOP_ALLOCS.fetch_add(1, Ordering::Relaxed);
+        if WANT_BACKTRACE.swap(false, Ordering::Relaxed) {
+            // The capture allocates: not counted (this thread is marked meanwhile).
+            NOT_COUNTED.with(|c| c.set(true));
+            let bt = std::backtrace::Backtrace::force_capture().to_string();
+            let _ = FIRST_LOOP_ALLOC.set(bt);
+            NOT_COUNTED.with(|c| c.set(false));
+        }
     } else {
         OTHER_ALLOCS.fetch_add(1, Ordering::Relaxed);
     }
@@ -288,6 +298,10 @@ fn bench() -> anyhow::Result<()> {
         tid_named("imcd-loop").context("no imcd-loop thread")?,
         Ordering::Relaxed,
     );
+    WANT_BACKTRACE.store(
+        std::env::var_os("BENCH_ALLOC_BACKTRACE").is_some(),
+        Ordering::Relaxed,
+    );
     let cpu0 = cpu_ticks_except(PLANT_THREAD)?;
     let w0 = Instant::now();
     COUNTING.store(true, Ordering::Relaxed);
@@ -331,5 +345,8 @@ fn bench() -> anyhow::Result<()> {
         "log_lines_dropped": logging::dropped_lines(),
     });
     println!("{out}");
+    if let Some(bt) = FIRST_LOOP_ALLOC.get() {
+        eprintln!("the loop thread's first counted allocation:\n{bt}");
+    }
     Ok(())
 }

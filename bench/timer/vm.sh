@@ -9,6 +9,9 @@
 # to READY=1 and to the first ACTUATOR_CMD). Leaves per phase in OUT: NAME.notify, NAME.imcd.log (JSON lines),
 # NAME.plant.log, NAME.bare.json, NAME.proc (CPU ticks and VmHWM of imcd and the emulator
 # over the measuring window).
+# Experiments (not used by the part): VM_PHASES="vmload" runs only the phases named;
+# BENCH_FIFO=PRIO runs imcd's loop thread (loop.sched_fifo_priority) and the bare loop at
+# SCHED_FIFO PRIO.
 set -euo pipefail
 OUT=$1 BIN=$2 TOOLS=$3 DUR_100=$4 DUR_1K=$5 DUR_LOAD=$6
 cd "$(dirname "$0")/../.."
@@ -53,6 +56,7 @@ phase() { # phase NAME RATE_HZ DURATION_S LOAD(0|1)
         IMCD_BUS__STALE_PERIODS=$stale IMCD_BUS__CRUISE_STALE_PERIODS=$stale \
         IMCD_LOOP__RATE_HZ=$rate IMCD_LOOP__MLOCKALL=false IMCD_LOOP__OVERRUN_LIMIT=50 \
         IMCD_TELEMETRY__LOG_FORMAT=json IMCD_TELEMETRY__LOOP_REPORT_PERIOD_S=1 \
+        ${BENCH_FIFO:+IMCD_LOOP__SCHED_FIFO_PRIORITY=$BENCH_FIFO} \
         "$TOOLS/notify_exec" "$OUT/$name.notify" "/tmp/imcd-notify-$name" vcan0 100 -- \
         "$BIN/imcd" --config systemd/imcd.toml 2>"$OUT/$name.imcd.log" &
     local launcher=$! imcd="" i
@@ -73,7 +77,9 @@ phase() { # phase NAME RATE_HZ DURATION_S LOAD(0|1)
     done <"$OUT/$name.notify"
     # imcd's loop runs from here: the floor runs from here to imcd's stop, so both cover the
     # same stretch of time (imcd's last loop timing line is at most 1 s before its stop).
-    "$TOOLS/bare_loop" $((1000000000 / rate)) 3600 >"$OUT/$name.bare.json" &
+    local rt=()
+    [[ -z ${BENCH_FIFO:-} ]] || rt=(chrt -f "$BENCH_FIFO")
+    "${rt[@]}" "$TOOLS/bare_loop" $((1000000000 / rate)) 3600 >"$OUT/$name.bare.json" &
     local bare=$!
     PIDS+=("$bare")
     "$BIN/imcd-plant" --scenario scenarios/thesis.toml --interface vcan0 \
@@ -123,6 +129,11 @@ phase() { # phase NAME RATE_HZ DURATION_S LOAD(0|1)
     echo "[vm.sh] $name done (imcd exit $rc) at uptime $u1 s" >&2
 }
 
-phase vm100 100 "$DUR_100" 0
-phase vm1k 1000 "$DUR_1K" 0
-phase vmload 100 "$DUR_LOAD" 1
+for p in ${VM_PHASES:-vm100 vm1k vmload}; do
+    case $p in
+    vm100) phase vm100 100 "$DUR_100" 0 ;;
+    vm1k) phase vm1k 1000 "$DUR_1K" 0 ;;
+    vmload) phase vmload 100 "$DUR_LOAD" 1 ;;
+    *) echo "vm.sh: unknown phase $p" >&2; exit 64 ;;
+    esac
+done
