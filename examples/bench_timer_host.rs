@@ -42,7 +42,8 @@ static OTHER_ALLOCS: AtomicU64 = AtomicU64::new(0);
 thread_local! {
     static NOT_COUNTED: Cell<bool> = const { Cell::new(false) };
 }
-/// With `BENCH_ALLOC_BACKTRACE=1`: where the loop thread's first counted allocation came from.
+/// With `BENCH_ALLOC_BACKTRACE=1`: where the loop thread's first counted allocation came from
+/// (printed on stderr; the capture reads the debug info, so VmHWM means nothing in that run).
 static WANT_BACKTRACE: AtomicBool = AtomicBool::new(false);
 static FIRST_LOOP_ALLOC: std::sync::OnceLock<String> = std::sync::OnceLock::new();
 
