@@ -14,7 +14,7 @@
 #   next to what else runs, so they barely disturb each other).
 # - The host phases run while the VM runs (the budget: 5 min full, 60 s quick); the VM's QEMU
 #   is part of the host load both the example and its floor see.
-# Full: 60 s per phase. --quick: 10 s per host phase, 8 s per VM phase at 100 Hz, 5 s at 1 kHz
+# Full: 60 s per phase. --quick: 8 s per host phase, 6 s per VM phase at 100 Hz, 4 s at 1 kHz
 # (said in the JSON).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -35,7 +35,7 @@ done
 mkdir -p "$OUT"
 OUT=$(realpath "$OUT")
 T_START=$(date +%s.%N)
-if ((QUICK)); then HOST_S=10 VM_S=8 VM_1K_S=5; else HOST_S=60 VM_S=60 VM_1K_S=60; fi
+if ((QUICK)); then HOST_S=8 VM_S=6 VM_1K_S=4; else HOST_S=60 VM_S=60 VM_1K_S=60; fi
 log() { echo "[timer] $*" >&2; }
 
 TGT=$(realpath -m "${CARGO_TARGET_DIR:-target}")
