@@ -247,6 +247,6 @@ with open(out, "w") as f:
 for x in figs:
     fl = "" if x["floor"] is None else f"  floor {x['floor']['value']}  ratio {x['ratio']}"
     met = "" if x["met"] is None else f"  goal {'met' if x['met'] else 'MISSED'}"
-    print(f"[timer] {x['id']}: {x['value']} {x['unit']}{fl}{met}", file=sys.stderr)
+    print(f"[timer] {x['id']}: {json.dumps(x['value'])} {x['unit']}{fl}{met}", file=sys.stderr)
 PY
 log "wrote $OUT/timer.json in $SECONDS_RUN s"
