@@ -1,0 +1,154 @@
+#!/usr/bin/env bash
+# bench/latency/in-vm.sh: the inside of bench/parts/latency.sh, run in one scripts/vcan-vm
+# boot (vcan0, vcan1, module can-gw). For each scenario and subject it starts the subject,
+# runs examples/bench_latency_driver against it and leaves the driver's JSON (plus imcd's
+# last loop-timing line and vcan0's drop counters) in OUT as SCENARIO.SUBJECT.json.
+#
+# Usage: in-vm.sh OUT FRAMES RATE_HZ BIN_DIR EXAMPLES_DIR ECHO_C SCENARIO...
+#   scenarios (SCENARIO or SCENARIO:SUBJECT,... for a subset): quiet (cangw, echo_c, echo_tokio, imcd), flood, badcrc, hog, hog0
+#   (each load scenario: echo_c and imcd under the same load)
+set -euo pipefail
+OUT=$1 FRAMES=$2 RATE=$3 BIN=$4 EX=$5 ECHO_C=$6
+shift 6
+DBC=dbc/imcd.dbc
+PIDS=()
+cleanup() {
+    local p
+    for p in "${PIDS[@]}"; do kill "$p" 2>/dev/null || true; done
+    cangw -F 2>/dev/null || true
+}
+trap cleanup EXIT
+
+log() { echo "[latency in-vm] $*" >&2; }
+
+stat() { cat "/sys/class/net/vcan0/statistics/$1"; }
+
+# run_subject SCENARIO SUBJECT: starts SUBJECT, measures, stops it.
+run_subject() {
+    local scen=$1 subj=$2 pid="" drv=echo
+    local res="$OUT/$scen.$subj.json" imcd_log="$OUT/$scen.imcd.log"
+    case $subj in
+    cangw)
+        cangw -A -s vcan0 -d vcan1 -e -f 210:7FF
+        drv=cangw
+        ;;
+    echo_c)
+        "$ECHO_C" vcan0 210 100 &
+        pid=$!
+        ;;
+    echo_tokio)
+        "$EX/bench_echo_tokio" vcan0 210 100 &
+        pid=$!
+        ;;
+    imcd)
+        # `env` would fork nothing: imcd is $! itself, so SIGTERM reaches it.
+        "$BIN/imcd" --config bench/latency/imcd.toml 2>"$imcd_log" &
+        pid=$!
+        drv=imcd
+        ;;
+    *) log "unknown subject $subj"; return 1 ;;
+    esac
+    [[ -n $pid ]] && PIDS+=("$pid")
+    local rxd0 txd0 rc=0
+    rxd0=$(stat rx_dropped) txd0=$(stat tx_dropped)
+    "$EX/bench_latency_driver" --subject "$drv" --frames "$FRAMES" --rate-hz "$RATE" \
+        --dbc "$DBC" >"$res.tmp" || rc=$?
+    local rxd1 txd1 line=""
+    rxd1=$(stat rx_dropped) txd1=$(stat tx_dropped)
+    # imcd's own account: its last loop-timing line (totals since its start, at most 1 s
+    # old), taken before its inputs go stale.
+    [[ $subj == imcd ]] && line=$(grep 'loop timing' "$imcd_log" | tail -n 1 || true)
+    if [[ $subj == cangw ]]; then
+        cangw -F
+    else
+        kill -TERM "$pid" 2>/dev/null || true
+        wait "$pid" 2>/dev/null || true
+    fi
+    if ((rc != 0)); then
+        log "$scen/$subj: the driver failed (exit $rc)"
+        [[ $subj == imcd ]] && tail -n 20 "$imcd_log" >&2
+        rm -f "$res.tmp"
+        return 1
+    fi
+    local extra='{}'
+    if [[ $subj == imcd ]]; then
+        [[ -n $line ]] || { log "$scen/imcd: no loop timing line in its log"; return 1; }
+        extra=$(jq -n --arg l "$line" '
+            def f(k): ($l | capture(k + "=(?<v>[^ ]+)").v);
+            {imcd: {ticks: (f("ticks")|tonumber), overruns: (f("overruns")|tonumber),
+                    rx_channel_drops: (f("rx_channel_drops")|tonumber),
+                    send_drops: (f("send_drops")|tonumber), state: f("state"),
+                    lateness_p99_us: (f("lateness_p99_us")|tonumber),
+                    compute_p99_us: (f("compute_p99_us")|tonumber)}}')
+    fi
+    jq --argjson x "$extra" --arg s "$scen" \
+        --argjson rxd $((rxd1 - rxd0)) --argjson txd $((txd1 - txd0)) \
+        '. + $x + {scenario: $s, vcan0_rx_dropped: $rxd, vcan0_tx_dropped: $txd}' \
+        "$res.tmp" >"$res"
+    rm -f "$res.tmp"
+    log "$scen/$subj: $(jq -r '"n \(.n) p50 \(.p50_us) p99 \(.p99_us) p99.9 \(.p999_us) max \(.max_us) us, unanswered \(.unanswered), \(.wall_s|floor) s"' "$res")"
+}
+
+# load_start SCENARIO: starts the scenario's load, its pids in LOAD.
+LOAD=()
+load_start() {
+    LOAD=()
+    case $1 in
+    flood)
+        # Foreign ID 0x400 (in no DBC message) as fast as the one CPU allows.
+        cangen vcan0 -g 0 -i -I 400 -L 8 -D r &
+        LOAD+=($!)
+        ;;
+    badcrc)
+        # Every consumed ID with a wrong CRC byte, at rates below the receive-validity
+        # bucket's trip ratio (a bad frame costs 5, a good one drains 1): 100 Hz on the
+        # trigger (500 Hz good), 10 Hz on the 100 Hz inputs. imcd rejects them and stays
+        # engaged; higher rates fault it, as they must.
+        local id msg gap
+        for spec in 210:VEHICLE_DYNAMICS:10 200:WHEEL_SPEEDS:100 110:CRUISE_CMD:100; do
+            IFS=: read -r id msg gap <<<"$spec"
+            cangen vcan0 -g "$gap" -i -I "$id" -L "$(dlc "$msg")" \
+                -D "$("$EX/bench_latency_driver" --bad-crc-hex "$msg" --dbc "$DBC")" &
+            LOAD+=($!)
+        done
+        ;;
+    hog)
+        # A busy loop at the lowest priority on the VM's only CPU: what it costs is the
+        # wake-up preemption of the hog, not a share of the CPU.
+        nice -n 19 bash -c 'while :; do :; done' &
+        LOAD+=($!)
+        ;;
+    hog0)
+        # The same busy loop at the same priority as everything else.
+        bash -c 'while :; do :; done' &
+        LOAD+=($!)
+        ;;
+    *) log "unknown scenario $1"; return 1 ;;
+    esac
+    PIDS+=("${LOAD[@]}")
+    sleep 0.3
+}
+load_stop() {
+    local p
+    for p in "${LOAD[@]}"; do kill "$p" 2>/dev/null || true; done
+    for p in "${LOAD[@]}"; do wait "$p" 2>/dev/null || true; done
+    LOAD=()
+}
+dlc() { awk -v m="$1" '$1 == "BO_" && $3 == m ":" { print $4; exit }' "$DBC"; }
+
+rc=0
+for arg in "$@"; do
+    # SCENARIO or SCENARIO:SUBJECT,... (a subset, for trying one out)
+    scen=${arg%%:*} subjects=""
+    [[ $arg == *:* ]] && subjects=${arg#*:}
+    if [[ $scen == quiet ]]; then
+        for s in $(tr , ' ' <<<"${subjects:-cangw,echo_c,echo_tokio,imcd}"); do
+            run_subject quiet "$s" || rc=1
+        done
+    else
+        load_start "$scen"
+        for s in $(tr , ' ' <<<"${subjects:-echo_c,imcd}"); do run_subject "$scen" "$s" || rc=1; done
+        load_stop
+    fi
+done
+exit $rc
