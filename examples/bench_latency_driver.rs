@@ -503,6 +503,7 @@ fn run(a: &Args) -> Result<serde_json::Value> {
     let mut ready_at: Option<u64> = None;
     let mut measuring = false;
     let mut t = Tally::default();
+    let mut t_measure = Instant::now();
     let mut engaged_seen = false;
     let mut first_answer: Option<u64> = None;
     loop {
@@ -511,6 +512,7 @@ fn run(a: &Args) -> Result<serde_json::Value> {
                 if slot >= r {
                     measuring = true;
                     t = Tally::default();
+                    t_measure = Instant::now();
                 }
             } else if t_start.elapsed() > a.engage_timeout {
                 bail!(
@@ -626,6 +628,8 @@ fn run(a: &Args) -> Result<serde_json::Value> {
         }
     }
     let wall_s = t_start.elapsed().as_secs_f64();
+    let measured_s = t_measure.elapsed().as_secs_f64();
+    let triggers = t.lat_ns.len() as f64 + t.unanswered as f64;
     if a.subject == Subject::Imcd && t.active < t.lat_ns.len() as u64 {
         bail!(
             "imcd left Active during the measurement: {} of {} answers ACTIVE",
@@ -661,6 +665,8 @@ fn run(a: &Args) -> Result<serde_json::Value> {
         "active_answers": t.active,
         "throttle_max_pct": t.throttle_max_pct,
         "wall_s": wall_s,
+        "measured_s": measured_s,
+        "effective_rate_hz": triggers / measured_s,
     }))
 }
 

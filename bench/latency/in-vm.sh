@@ -41,8 +41,11 @@ run_subject() {
         pid=$!
         ;;
     imcd)
-        # `env` would fork nothing: imcd is $! itself, so SIGTERM reaches it.
-        "$BIN/imcd" --config bench/latency/imcd.toml 2>"$imcd_log" &
+        # The loop rate is the trigger rate; staleness 0.3 s, the cruise message's 1 s.
+        # `env` execs imcd, so $! is imcd itself and SIGTERM reaches it.
+        env IMCD_LOOP__RATE_HZ="$RATE" IMCD_BUS__STALE_PERIODS=$((RATE * 3 / 10)) \
+            IMCD_BUS__CRUISE_STALE_PERIODS="$RATE" \
+            "$BIN/imcd" --config bench/latency/imcd.toml 2>"$imcd_log" &
         pid=$!
         drv=imcd
         ;;
@@ -70,23 +73,27 @@ run_subject() {
         rm -f "$res.tmp"
         return 1
     fi
-    local extra='{}'
-    if [[ $subj == imcd ]]; then
-        [[ -n $line ]] || { log "$scen/imcd: no loop timing line in its log"; return 1; }
-        extra=$(jq -n --arg l "$line" '
-            def f(k): ($l | capture(k + "=(?<v>[^ ]+)").v);
-            {imcd: {ticks: (f("ticks")|tonumber), overruns: (f("overruns")|tonumber),
-                    rx_channel_drops: (f("rx_channel_drops")|tonumber),
-                    send_drops: (f("send_drops")|tonumber), state: f("state"),
-                    lateness_p99_us: (f("lateness_p99_us")|tonumber),
-                    compute_p99_us: (f("compute_p99_us")|tonumber)}}')
-    fi
-    jq --argjson x "$extra" --arg s "$scen" \
-        --argjson rxd $((rxd1 - rxd0)) --argjson txd $((txd1 - txd0)) \
-        '. + $x + {scenario: $s, vcan0_rx_dropped: $rxd, vcan0_tx_dropped: $txd}' \
-        "$res.tmp" >"$res"
-    rm -f "$res.tmp"
-    log "$scen/$subj: $(jq -r '"n \(.n) p50 \(.p50_us) p99 \(.p99_us) p99.9 \(.p999_us) max \(.max_us) us, unanswered \(.unanswered), \(.wall_s|floor) s"' "$res")"
+    # Beside the driver's JSON: the interface's drop counters and imcd's own account.
+    {
+        printf '{"vcan0_rx_dropped": %d, "vcan0_tx_dropped": %d' $((rxd1 - rxd0)) $((txd1 - txd0))
+        if [[ $subj == imcd ]]; then
+            [[ -n $line ]] || { log "$scen/imcd: no loop timing line in its log"; return 1; }
+            local k v
+            printf ', "imcd_log": {'
+            local sep=""
+            for k in ticks overruns rx_channel_drops send_drops lateness_p99_us compute_p99_us state; do
+                [[ $line =~ [[:space:]]$k=([^[:space:]]+) ]] || { log "no $k= in: $line"; return 1; }
+                v=${BASH_REMATCH[1]}
+                [[ $v =~ ^[0-9]+$ ]] || v="\"$v\""
+                printf '%s"%s": %s' "$sep" "$k" "$v"
+                sep=", "
+            done
+            printf '}'
+        fi
+        printf '}\n'
+    } >"$OUT/$scen.$subj.extra.json"
+    mv "$res.tmp" "$res"
+    log "$scen/$subj: $(cat "$res")"
 }
 
 # load_start SCENARIO: starts the scenario's load, its pids in LOAD.
