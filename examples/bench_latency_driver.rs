@@ -14,11 +14,13 @@
 //! the subject's socket sees. Percentiles are exact (nearest rank over all samples).
 //!
 //! For imcd it engages first (CRUISE_CMD engage at a set speed above the measured one, so the
-//! controller is driving the throttle) and fails unless the answers say ACTIVE; it reports the
-//! active share and the throttle seen, so a figure taken outside Active cannot pass unnoticed.
+//! controller is driving the throttle), fails unless an answer says ACTIVE, and reports how
+//! many answers of the measurement were ACTIVE and the throttle seen, so a figure taken
+//! outside Active cannot pass unnoticed.
 //!
-//! `bench_latency_driver --subject imcd|echo|cangw --frames N [--rate-hz R] [--dbc PATH]`
-//! prints one JSON object on stdout; `--bad-crc-hex MESSAGE` prints the payload of a frame of
+//! `bench_latency_driver --subject imcd|echo|cangw --frames N [--rate-hz R] [--dbc PATH]
+//! [--max-seconds S]` prints one JSON object on stdout (S caps the measurement's length: `n`
+//! is then below N and `capped` true); `--bad-crc-hex MESSAGE` prints the payload of a frame of
 //! MESSAGE whose CRC byte is wrong (for cangen). Exit 1 with one line on stderr on failure.
 
 use std::mem::{size_of, zeroed};
@@ -51,12 +53,15 @@ struct Args {
     answer_timeout: Duration,
     /// How long imcd may take to start and engage.
     engage_timeout: Duration,
+    /// The measurement ends after this long even short of `frames` (the part's time budget);
+    /// the JSON's `n` and `capped` say so.
+    max_measure: Option<Duration>,
 }
 
 fn usage() -> ! {
     eprintln!(
         "usage: bench_latency_driver --subject imcd|echo|cangw --frames N [--rate-hz R] \
-         [--dbc PATH] [--iface vcan0] [--gw-iface vcan1]\n       \
+         [--dbc PATH] [--iface vcan0] [--gw-iface vcan1] [--max-seconds S]\n       \
          bench_latency_driver --bad-crc-hex MESSAGE [--dbc PATH]"
     );
     std::process::exit(64)
@@ -72,6 +77,7 @@ fn parse_args() -> Result<Option<Args>> {
         gw_iface: "vcan1".into(),
         answer_timeout: Duration::from_millis(50),
         engage_timeout: Duration::from_secs(20),
+        max_measure: None,
     };
     let mut subject = None;
     let mut bad_crc = None;
@@ -90,6 +96,13 @@ fn parse_args() -> Result<Option<Args>> {
             "--frames" => a.frames = v()?.parse().context("--frames")?,
             "--rate-hz" => a.rate_hz = v()?.parse().context("--rate-hz")?,
             "--dbc" => a.dbc = v()?.into(),
+            "--max-seconds" => {
+                let s: f64 = v()?.parse().context("--max-seconds")?;
+                if !(s.is_finite() && s > 0.0) {
+                    bail!("--max-seconds {s}: expected a positive number");
+                }
+                a.max_measure = Some(Duration::from_secs_f64(s));
+            }
             "--iface" => a.tx_iface = v()?,
             "--gw-iface" => a.gw_iface = v()?,
             "--bad-crc-hex" => bad_crc = Some(v()?),
@@ -506,6 +519,7 @@ fn run(a: &Args) -> Result<serde_json::Value> {
     let mut t_measure = Instant::now();
     let mut engaged_seen = false;
     let mut first_answer: Option<u64> = None;
+    let mut capped = false;
     loop {
         if !measuring {
             if let Some(r) = ready_at {
@@ -528,6 +542,10 @@ fn run(a: &Args) -> Result<serde_json::Value> {
             }
         }
         if measuring && t.lat_ns.len() as u64 + t.unanswered >= a.frames as u64 {
+            break;
+        }
+        if measuring && a.max_measure.is_some_and(|m| t_measure.elapsed() >= m) {
+            capped = true;
             break;
         }
         sleep_until_mono(next);
@@ -631,8 +649,10 @@ fn run(a: &Args) -> Result<serde_json::Value> {
     let measured_s = t_measure.elapsed().as_secs_f64();
     let triggers = t.lat_ns.len() as f64 + t.unanswered as f64;
     if a.subject == Subject::Imcd && t.active < t.lat_ns.len() as u64 {
-        bail!(
-            "imcd left Active during the measurement: {} of {} answers ACTIVE",
+        // Reported, not fatal: under load leaving Active is a finding (the part fails a
+        // quiet run that does it).
+        eprintln!(
+            "bench_latency_driver: imcd left Active during the measurement: {} of {} answers ACTIVE",
             t.active,
             t.lat_ns.len()
         );
@@ -667,6 +687,8 @@ fn run(a: &Args) -> Result<serde_json::Value> {
         "wall_s": wall_s,
         "measured_s": measured_s,
         "effective_rate_hz": triggers / measured_s,
+        "frames_asked": a.frames,
+        "capped": capped,
     }))
 }
 

@@ -27,7 +27,7 @@ LOADS = {
 }
 MODES = {"icount": "icount", "rt": "real time"}
 EXPECTED = {"quiet": ["cangw", "echo_c", "echo_tokio", "imcd"]}
-EXPECTED.update({k: ["echo_c", "imcd"] for k in LOADS})
+EXPECTED.update({k: ["imcd"] for k in LOADS})
 
 
 def load(work, mode, scen, subj):
@@ -79,22 +79,33 @@ def main():
             if scen != "quiet":
                 group += ", " + LOADS[scen]
             pre = f"latency.{mode}" + ("" if scen == "quiet" else f".{scen}")
-            floors = {}
+            # Under load the floors are the same boot's quiet runs (the load's cost shows).
+            if scen == "quiet":
+                floors = {}
             for subj in EXPECTED[scen]:
                 r = runs[subj]
                 if r is None:
+                    continue
+                if r.get("capped"):
+                    print(f"[latency] {mode}/{scen}/{subj}: time cap reached, {r['n']} of "
+                          f"{r['frames_asked']} frames (a slow or loaded host)", file=sys.stderr)
+                if subj == "imcd" and scen == "quiet" and r["active_answers"] < r["n"]:
+                    missing.append(f"{mode}/{scen}/imcd (left Active: {r['active_answers']} "
+                                   f"of {r['n']} answers ACTIVE)")
                     continue
                 for key, field, label in PCTS:
                     fid = f"{pre}.{subj}.{key}"
                     what = f"{NAMES[subj]} {label}"
                     floor = goal = None
                     if subj in ("echo_tokio", "imcd") and ("echo_c", key) in floors:
-                        floor = floors[("echo_c", key)]
+                        floor = dict(floors[("echo_c", key)])
+                        if scen != "quiet":
+                            floor["what"] += " (no load, same boot)"
                     if subj == "imcd" and key == "p50" and scen == "quiet":
                         goal = {"ratio_max": 1.25}
                     f = fig(fid, group, what, r[field], "us", r["n"], floor, goal)
                     figures.append(f)
-                    if subj in ("cangw", "echo_c"):
+                    if subj in ("cangw", "echo_c") and scen == "quiet":
                         floors[(subj, key)] = {"id": fid, "what": what, "value": r[field]}
                 if subj == "imcd":
                     for key, _, label in PCTS[:2]:
@@ -105,6 +116,8 @@ def main():
                                                floors[("cangw", key)]))
                     lg = r["imcd_log"]
                     counts = [
+                        ("inactive_answers", r["n"] - r["active_answers"],
+                         "answers with ACTIVE=0 (imcd left Active)"),
                         ("unanswered", r["unanswered"],
                          "trigger frames without an ACTUATOR_CMD within 50 ms"),
                         ("overruns", lg["overruns"],
@@ -117,8 +130,10 @@ def main():
                          "driver socket drops (SO_RXQ_OVFL)"),
                     ]
                     for key, value, what in counts:
+                        # Engaged is the premise of the figure: every answer must be ACTIVE.
+                        goal = {"value_max": 0} if key == "inactive_answers" else None
                         figures.append(fig(f"{pre}.imcd.{key}", group, what, value,
-                                           "frames", r["n"]))
+                                           "frames", r["n"], goal=goal))
     env = {
         "where": "scripts/vcan-vm (QEMU TCG, 1 vCPU, 256 MB; no KVM)",
         "icount": "-icount shift=0,sleep=on: guest time counts instructions, figures repeat "
@@ -132,8 +147,8 @@ def main():
                       "and of the answer; exact nearest-rank percentiles",
         "imcd": "bench/latency/imcd.toml, engaged 2-DOF at set speed 22 m/s, measured 20 m/s; "
                 "every answer checked ACTIVE",
-        "loads": "flood: cangen -g 0 -I 400 (foreign ID); badcrc: cangen of 0x210 at 100 Hz, "
-                 "0x200 and 0x110 at 10 Hz with a wrong CRC byte; hog: nice -n 19 busy loop",
+        "loads": "flood: cangen -g 0 -I 400 (foreign ID); badcrc: cangen of 0x210 at 20 Hz, "
+                 "0x200 and 0x110 at 2 Hz with a wrong CRC byte; hog: nice -n 19 busy loop",
         "host_cpus": str(os.cpu_count()),
     }
     try:

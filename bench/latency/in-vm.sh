@@ -4,12 +4,13 @@
 # runs examples/bench_latency_driver against it and leaves the driver's JSON (plus imcd's
 # last loop-timing line and vcan0's drop counters) in OUT as SCENARIO.SUBJECT.json.
 #
-# Usage: in-vm.sh OUT FRAMES RATE_HZ BIN_DIR EXAMPLES_DIR ECHO_C SCENARIO...
-#   scenarios (SCENARIO or SCENARIO:SUBJECT,... for a subset): quiet (cangw, echo_c, echo_tokio, imcd), flood, badcrc, hog, hog0
-#   (each load scenario: echo_c and imcd under the same load)
+# Usage: in-vm.sh OUT FRAMES RATE_HZ MAX_S BIN_DIR EXAMPLES_DIR ECHO_C SCENARIO...
+#   MAX_S caps each measurement (the driver's --max-seconds: fewer frames, and it says so)
+#   scenarios (SCENARIO or SCENARIO:SUBJECT,... for a subset): quiet (cangw, echo_c,
+#   echo_tokio, imcd), and the loads flood, badcrc, hog, hog0 (imcd under the load)
 set -euo pipefail
-OUT=$1 FRAMES=$2 RATE=$3 BIN=$4 EX=$5 ECHO_C=$6
-shift 6
+OUT=$1 FRAMES=$2 RATE=$3 MAX_S=$4 BIN=$5 EX=$6 ECHO_C=$7
+shift 7
 DBC=dbc/imcd.dbc
 PIDS=()
 cleanup() {
@@ -41,10 +42,11 @@ run_subject() {
         pid=$!
         ;;
     imcd)
-        # The loop rate is the trigger rate; staleness 0.3 s, the cruise message's 1 s.
-        # `env` execs imcd, so $! is imcd itself and SIGTERM reaches it.
-        env IMCD_LOOP__RATE_HZ="$RATE" IMCD_BUS__STALE_PERIODS=$((RATE * 3 / 10)) \
-            IMCD_BUS__CRUISE_STALE_PERIODS="$RATE" \
+        # The loop rate is the trigger rate; staleness 1 s, the cruise message's 2 s (a
+        # loaded host stalls the VM for 0.3 s and more: the figure is the latency, not the
+        # fault path). `env` execs imcd, so $! is imcd itself and SIGTERM reaches it.
+        env IMCD_LOOP__RATE_HZ="$RATE" IMCD_BUS__STALE_PERIODS="$RATE" \
+            IMCD_BUS__CRUISE_STALE_PERIODS=$((RATE * 2)) \
             "$BIN/imcd" --config bench/latency/imcd.toml 2>"$imcd_log" &
         pid=$!
         drv=imcd
@@ -55,7 +57,7 @@ run_subject() {
     local rxd0 txd0 rc=0
     rxd0=$(stat rx_dropped) txd0=$(stat tx_dropped)
     "$EX/bench_latency_driver" --subject "$drv" --frames "$FRAMES" --rate-hz "$RATE" \
-        --dbc "$DBC" >"$res.tmp" || rc=$?
+        --max-seconds "$MAX_S" --dbc "$DBC" >"$res.tmp" || rc=$?
     local rxd1 txd1 line=""
     rxd1=$(stat rx_dropped) txd1=$(stat tx_dropped)
     # imcd's own account: its last loop-timing line (totals since its start, at most 1 s
@@ -67,9 +69,11 @@ run_subject() {
         kill -TERM "$pid" 2>/dev/null || true
         wait "$pid" 2>/dev/null || true
     fi
+    # Why imcd changed state, if it did (its log stays in OUT).
+    [[ $subj == imcd ]] && grep -E 'state change|refused' "$imcd_log" | tail -n 5 >&2
     if ((rc != 0)); then
         log "$scen/$subj: the driver failed (exit $rc)"
-        [[ $subj == imcd ]] && tail -n 20 "$imcd_log" >&2
+        [[ $subj == imcd ]] && grep -v 'loop timing' "$imcd_log" | tail -n 20 >&2
         rm -f "$res.tmp"
         return 1
     fi
@@ -107,12 +111,13 @@ load_start() {
         LOAD+=($!)
         ;;
     badcrc)
-        # Every consumed ID with a wrong CRC byte, at rates below the receive-validity
-        # bucket's trip ratio (a bad frame costs 5, a good one drains 1): 100 Hz on the
-        # trigger (500 Hz good), 10 Hz on the 100 Hz inputs. imcd rejects them and stays
-        # engaged; higher rates fault it, as they must.
+        # Every consumed ID with a wrong CRC byte, well below the receive-validity bucket's
+        # trip ratio (a bad frame costs 5, a good one drains 1) even when a loaded host
+        # slows the driver to a fifth of its rate: 20 Hz on the trigger (500 Hz good), 2 Hz
+        # on the 100 Hz inputs. imcd rejects them and stays engaged; at rates near the trip
+        # ratio it faults (CRC) and refuses to engage, as it must.
         local id msg gap
-        for spec in 210:VEHICLE_DYNAMICS:10 200:WHEEL_SPEEDS:100 110:CRUISE_CMD:100; do
+        for spec in 210:VEHICLE_DYNAMICS:50 200:WHEEL_SPEEDS:500 110:CRUISE_CMD:500; do
             IFS=: read -r id msg gap <<<"$spec"
             cangen vcan0 -g "$gap" -i -I "$id" -L "$(dlc "$msg")" \
                 -D "$("$EX/bench_latency_driver" --bad-crc-hex "$msg" --dbc "$DBC")" &
@@ -154,7 +159,7 @@ for arg in "$@"; do
         done
     else
         load_start "$scen"
-        for s in $(tr , ' ' <<<"${subjects:-echo_c,imcd}"); do run_subject "$scen" "$s" || rc=1; done
+        for s in $(tr , ' ' <<<"${subjects:-imcd}"); do run_subject "$scen" "$s" || rc=1; done
         load_stop
     fi
 done

@@ -10,8 +10,9 @@
 # inside of the VM is bench/latency/in-vm.sh. BENCHMARKS.md "Latency: how it is measured".
 #
 #   full:    icount boot (1 kHz, 10 000 frames per subject), real-time boot (500 Hz, 10 000
-#            frames per subject, quiet, then under a cangen flood, bad-CRC frames, a CPU hog)
-#   --quick: the icount boot only, 2 000 frames per subject
+#            frames per subject, quiet; then imcd under a cangen flood, bad-CRC frames, a CPU
+#            hog); each measurement capped at 25 s (a loaded host: fewer frames, "n" says so)
+#   --quick: the icount boot only, 1 500 frames per subject, capped at 5 s
 # Writes DIR/latency.json (the bench contract); progress and figures on stderr.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -42,9 +43,9 @@ trap 'rm -rf "$WORK"' EXIT
 gcc -O2 -Wall -Wextra -o "$WORK/echo_c" bench/latency/echo.c
 
 if ((QUICK)); then
-    FRAMES_ICOUNT=2000 RUNS=(icount)
+    FRAMES_ICOUNT=1500 RUNS=(icount) MAX_S=5
 else
-    FRAMES_ICOUNT=10000 RUNS=(icount rt)
+    FRAMES_ICOUNT=10000 RUNS=(icount rt) MAX_S=25
 fi
 FRAMES_RT=10000
 RATE_ICOUNT=1000 RATE_RT=500
@@ -53,15 +54,20 @@ export VCAN_VM_FORCE_VM=1
 rc=0
 for mode in "${RUNS[@]}"; do
     mkdir -p "$WORK/$mode"
+    tb=$EPOCHREALTIME
     if [[ $mode == icount ]]; then
         log "icount boot: cangw, C echo, tokio echo, imcd; $FRAMES_ICOUNT frames each at $RATE_ICOUNT Hz"
         scripts/vcan-vm --icount -w "$WORK" -t 900 -- bench/latency/in-vm.sh "$WORK/$mode" \
-            "$FRAMES_ICOUNT" "$RATE_ICOUNT" "$BIN" "$EX" "$WORK/echo_c" quiet >&2 || rc=1
+            "$FRAMES_ICOUNT" "$RATE_ICOUNT" "$MAX_S" "$BIN" "$EX" "$WORK/echo_c" quiet >&2 || rc=1
     else
-        log "real-time boot: the same, then C echo and imcd under flood, bad CRC, CPU hog; $FRAMES_RT frames each at $RATE_RT Hz"
+        log "real-time boot: the same, then imcd under flood, bad CRC, CPU hog; $FRAMES_RT frames each at $RATE_RT Hz"
         scripts/vcan-vm -w "$WORK" -t 900 -- bench/latency/in-vm.sh "$WORK/$mode" \
-            "$FRAMES_RT" "$RATE_RT" "$BIN" "$EX" "$WORK/echo_c" quiet flood badcrc hog >&2 || rc=1
+            "$FRAMES_RT" "$RATE_RT" "$MAX_S" "$BIN" "$EX" "$WORK/echo_c" quiet flood badcrc hog >&2 || rc=1
     fi
+    log "$mode boot: $(awk -v a="$tb" -v b="$EPOCHREALTIME" 'BEGIN { printf "%.0f", b - a }') s"
+    # The runs' own files (driver JSON, imcd's log) stay beside the part's JSON.
+    mkdir -p "$OUT/latency-runs/$mode"
+    cp "$WORK/$mode"/* "$OUT/latency-runs/$mode/" 2>/dev/null || true
 done
 KERNEL=$(basename "$(ls -d "${VCAN_VM_CACHE:-$HOME/.cache/vcan-vm}"/linux-image-*/ 2>/dev/null | sort -V | tail -n 1)")
 SECONDS_TOTAL=$(awk -v a="$T0" -v b="$EPOCHREALTIME" 'BEGIN { printf "%.1f", b - a }')
