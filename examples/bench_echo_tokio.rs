@@ -35,7 +35,9 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let run = || -> Result<()> {
         let [iface, a, b] = args.as_slice() else {
-            return Err(anyhow!("usage: bench_echo_tokio IFACE IN_ID_HEX OUT_ID_HEX"));
+            return Err(anyhow!(
+                "usage: bench_echo_tokio IFACE IN_ID_HEX OUT_ID_HEX"
+            ));
         };
         let (in_id, out_id) = (hex_id(a)?, hex_id(b)?);
         tokio::runtime::Builder::new_current_thread()

@@ -185,7 +185,13 @@ fn check(rc: libc::c_int, what: &str) -> Result<()> {
     Ok(())
 }
 
-fn setsockopt<T>(fd: RawFd, level: libc::c_int, name: libc::c_int, v: &T, what: &str) -> Result<()> {
+fn setsockopt<T>(
+    fd: RawFd,
+    level: libc::c_int,
+    name: libc::c_int,
+    v: &T,
+    what: &str,
+) -> Result<()> {
     // SAFETY: `v` points to a live value of the size given.
     let rc = unsafe {
         libc::setsockopt(
@@ -226,7 +232,13 @@ impl RawCan {
         };
         check(rc, "CAN_RAW_FILTER")?;
         let one: libc::c_int = 1;
-        setsockopt(fd, libc::SOL_SOCKET, libc::SO_TIMESTAMPNS, &one, "SO_TIMESTAMPNS")?;
+        setsockopt(
+            fd,
+            libc::SOL_SOCKET,
+            libc::SO_TIMESTAMPNS,
+            &one,
+            "SO_TIMESTAMPNS",
+        )?;
         setsockopt(fd, libc::SOL_SOCKET, libc::SO_RXQ_OVFL, &one, "SO_RXQ_OVFL")?;
         let buf: libc::c_int = 1 << 20;
         setsockopt(fd, libc::SOL_SOCKET, libc::SO_RCVBUF, &buf, "SO_RCVBUF")?;
