@@ -12,7 +12,7 @@
 #   full:    icount boot (1 kHz, 10 000 frames per subject), real-time boot (500 Hz, 10 000
 #            frames per subject, quiet; then imcd under a cangen flood, bad-CRC frames, a CPU
 #            hog); each measurement capped at 25 s (a loaded host: fewer frames, "n" says so)
-#   --quick: the icount boot only, 1 500 frames per subject, capped at 5 s
+#   --quick: the icount boot only, 1 000 frames per subject, capped at 4 s
 # Writes DIR/latency.json (the bench contract); progress and figures on stderr.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -32,9 +32,7 @@ for tool in gcc cangw cangen python3 qemu-system-x86_64; do
     command -v "$tool" >/dev/null || { log "$tool not found (scripts/bench installs it)"; exit 1; }
 done
 
-TGT=${CARGO_TARGET_DIR:-$PWD/target}
-[[ $TGT == /* ]] || TGT=$PWD/$TGT
-BIN=$TGT/release
+BIN=$(cargo metadata --no-deps --format-version 1 | sed -n 's/.*"target_directory":"\([^"]*\)".*/\1/p')/release
 EX=$BIN/examples
 log "building imcd and the examples bench_latency_driver, bench_echo_tokio (release)"
 cargo build -q --release --bin imcd --example bench_latency_driver --example bench_echo_tokio >&2
@@ -43,7 +41,7 @@ trap 'rm -rf "$WORK"' EXIT
 gcc -O2 -Wall -Wextra -o "$WORK/echo_c" bench/latency/echo.c
 
 if ((QUICK)); then
-    FRAMES_ICOUNT=1500 RUNS=(icount) MAX_S=5
+    FRAMES_ICOUNT=1000 RUNS=(icount) MAX_S=4
 else
     FRAMES_ICOUNT=10000 RUNS=(icount rt) MAX_S=25
 fi
