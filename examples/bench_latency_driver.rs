@@ -632,7 +632,7 @@ fn run(a: &Args) -> Result<serde_json::Value> {
         }
         // The other inputs at their 10 ms cycle, after the answer: they never queue ahead
         // of a trigger.
-        if slot % cruise_every == 0 {
+        if slot.is_multiple_of(cruise_every) {
             tx.send(&inputs.wheels()?)?;
             // Engage requests (3 of every 20 cruise frames) from 0.3 s after the first
             // answer, once the input streams have proven themselves, until imcd is Active;
