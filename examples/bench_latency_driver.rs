@@ -486,6 +486,13 @@ struct Tally {
     tx_drops: u32,
     rx_drops: u32,
     own_missing: u64,
+    /// Latest kernel timestamp of another node's frame on the trigger ID (bad-CRC load).
+    last_foreign_ns: u64,
+    /// Answer timestamp of the previous pair.
+    prev_answer_ns: u64,
+    /// Pairs with another node's trigger-ID frame since the previous answer: imcd may have
+    /// ticked on that frame, so the answer taken may be that tick's (too short a latency).
+    ambiguous: u64,
 }
 
 fn message<'a>(dbc: &'a Dbc, name: &str) -> Result<&'a MessageCodec> {
@@ -537,7 +544,11 @@ fn run(a: &Args) -> Result<serde_json::Value> {
             if let Some(r) = ready_at {
                 if slot >= r {
                     measuring = true;
-                    t = Tally::default();
+                    t = Tally {
+                        prev_answer_ns: t.prev_answer_ns,
+                        last_foreign_ns: t.last_foreign_ns,
+                        ..Tally::default()
+                    };
                     t_measure = Instant::now();
                 }
             } else if t_start.elapsed() > a.engage_timeout {
@@ -622,7 +633,11 @@ fn run(a: &Args) -> Result<serde_json::Value> {
                 if measuring {
                     t.lat_ns.push(r.t_ns - tt);
                     t.active += u64::from(is_active);
+                    if t.last_foreign_ns > t.prev_answer_ns {
+                        t.ambiguous += 1;
+                    }
                 }
+                t.prev_answer_ns = r.t_ns;
             }
             (None, _) => t.unanswered += 1,
             (Some(_), None) => {
@@ -691,6 +706,7 @@ fn run(a: &Args) -> Result<serde_json::Value> {
         "mean_us": mean,
         "unanswered": t.unanswered,
         "extra_answers": t.extra,
+        "ambiguous_pairs": t.ambiguous,
         "own_trigger_missing": t.own_missing,
         "late_slots": t.late_slots,
         "driver_rx_drops": t.rx_drops.max(t.tx_drops),
@@ -707,26 +723,26 @@ fn run(a: &Args) -> Result<serde_json::Value> {
 /// The kernel timestamp of our own last trigger, read back on the sending socket.
 fn own_trigger(tx: &RawCan, t: &mut Tally) -> Result<Option<u64>> {
     let mut got = None;
+    let mut note = |r: &Rx, got: &mut Option<u64>| {
+        t.tx_drops = t.tx_drops.max(r.drops);
+        if r.own {
+            *got = Some(r.t_ns);
+        } else {
+            t.last_foreign_ns = t.last_foreign_ns.max(r.t_ns);
+        }
+    };
     // Own copies are queued when write returns; foreign frames on the trigger ID (a bad-CRC
     // generator) are skipped by MSG_CONFIRM.
     let until = Instant::now() + Duration::from_millis(20);
     loop {
         match tx.recv_now()? {
-            Some(r) => {
-                t.tx_drops = t.tx_drops.max(r.drops);
-                if r.own {
-                    got = Some(r.t_ns);
-                }
-            }
+            Some(r) => note(&r, &mut got),
             None => {
                 if got.is_some() || Instant::now() > until {
                     return Ok(got);
                 }
                 if let Some(r) = tx.recv(Some(Duration::from_millis(1)))? {
-                    t.tx_drops = t.tx_drops.max(r.drops);
-                    if r.own {
-                        got = Some(r.t_ns);
-                    }
+                    note(&r, &mut got);
                 }
             }
         }

@@ -129,6 +129,15 @@ def main():
                         ("driver_rx_drops", r["driver_rx_drops"],
                          "driver socket drops (SO_RXQ_OVFL)"),
                     ]
+                    if scen == "badcrc":
+                        counts += [
+                            ("extra_answers", r["extra_answers"],
+                             "ACTUATOR_CMDs with no trigger of ours outstanding (ticks on "
+                             "the bad-CRC trigger-ID frames)"),
+                            ("ambiguous_pairs", r["ambiguous_pairs"],
+                             "pairs with a bad-CRC trigger-ID frame since the previous "
+                             "answer (the answer may be that frame's tick)"),
+                        ]
                     for key, value, what in counts:
                         # Engaged is the premise of the figure: every answer must be ACTIVE.
                         goal = {"value_max": 0} if key == "inactive_answers" else None
