@@ -488,6 +488,8 @@ struct Tally {
     own_missing: u64,
     /// Latest kernel timestamp of another node's frame on the trigger ID (bad-CRC load).
     last_foreign_ns: u64,
+    /// Times imcd left Active during the measurement (an ACTIVE answer, then one that is not).
+    left_active: u64,
     /// Answer timestamp of the previous pair.
     prev_answer_ns: u64,
     /// Pairs with another node's trigger-ID frame since the previous answer: imcd may have
@@ -537,6 +539,9 @@ fn run(a: &Args) -> Result<serde_json::Value> {
     let mut t = Tally::default();
     let mut t_measure = Instant::now();
     let mut engaged_seen = false;
+    // The last answer's ACTIVE: while it is 0 the driver asks to engage again, so one fault
+    // (a loaded host's stall) does not cost the rest of the run; each exit is counted.
+    let mut active_now = false;
     let mut first_answer: Option<u64> = None;
     let mut capped = false;
     loop {
@@ -626,7 +631,10 @@ fn run(a: &Args) -> Result<serde_json::Value> {
                 }
                 if is_active {
                     engaged_seen = true;
+                } else if active_now && measuring {
+                    t.left_active += 1;
                 }
+                active_now = is_active;
                 if ready_at.is_none() && engaged_seen {
                     ready_at = Some(slot + 200);
                 }
@@ -650,11 +658,11 @@ fn run(a: &Args) -> Result<serde_json::Value> {
         if slot.is_multiple_of(cruise_every) {
             tx.send(&inputs.wheels()?)?;
             // Engage requests (3 of every 20 cruise frames) from 0.3 s after the first
-            // answer, once the input streams have proven themselves, until imcd is Active;
-            // then no request (hold).
+            // answer, once the input streams have proven themselves, while imcd is not
+            // Active; no request (hold) while it is.
             let k = slot / cruise_every;
             let warm = first_answer.is_some_and(|s0| slot >= s0 + 300);
-            let request = if a.subject == Subject::Imcd && warm && !engaged_seen && k % 20 < 3 {
+            let request = if a.subject == Subject::Imcd && warm && !active_now && k % 20 < 3 {
                 1.0
             } else {
                 0.0
@@ -711,6 +719,7 @@ fn run(a: &Args) -> Result<serde_json::Value> {
         "late_slots": t.late_slots,
         "driver_rx_drops": t.rx_drops.max(t.tx_drops),
         "active_answers": t.active,
+        "left_active": t.left_active,
         "throttle_max_pct": t.throttle_max_pct,
         "wall_s": wall_s,
         "measured_s": measured_s,

@@ -118,6 +118,8 @@ def main():
                     counts = [
                         ("inactive_answers", r["n"] - r["active_answers"],
                          "answers with ACTIVE=0 (imcd left Active)"),
+                        ("left_active", r["left_active"],
+                         "times imcd left Active (the driver engages it again)"),
                         ("unanswered", r["unanswered"],
                          "trigger frames without an ACTUATOR_CMD within 50 ms"),
                         ("overruns", lg["overruns"],
@@ -140,7 +142,8 @@ def main():
                         ]
                     for key, value, what in counts:
                         # Engaged is the premise of the figure: every answer must be ACTIVE.
-                        goal = {"value_max": 0} if key == "inactive_answers" else None
+                        goal = ({"value_max": 0} if key in ("inactive_answers", "left_active")
+                                else None)
                         figures.append(fig(f"{pre}.imcd.{key}", group, what, value,
                                            "frames", r["n"], goal=goal))
     env = {
@@ -156,8 +159,8 @@ def main():
                       "and of the answer; exact nearest-rank percentiles",
         "imcd": "bench/latency/imcd.toml, engaged 2-DOF at set speed 22 m/s, measured 20 m/s; "
                 "every answer checked ACTIVE",
-        "loads": "flood: cangen -g 0 -I 400 (foreign ID); badcrc: cangen of 0x210 at 20 Hz, "
-                 "0x200 and 0x110 at 2 Hz with a wrong CRC byte; hog: nice -n 19 busy loop",
+        "loads": "flood: cangen -g 0 -I 400 (foreign ID); badcrc: cangen of 0x210 at 10 Hz, "
+                 "0x200 and 0x110 at 1 Hz with a wrong CRC byte; hog: nice -n 19 busy loop",
         "host_cpus": str(os.cpu_count()),
     }
     try:

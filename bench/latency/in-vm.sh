@@ -112,12 +112,14 @@ load_start() {
         ;;
     badcrc)
         # Every consumed ID with a wrong CRC byte, well below the receive-validity bucket's
-        # trip ratio (a bad frame costs 5, a good one drains 1) even when a loaded host
-        # slows the driver to a fifth of its rate: 20 Hz on the trigger (500 Hz good), 2 Hz
-        # on the 100 Hz inputs. imcd rejects them and stays engaged; at rates near the trip
-        # ratio it faults (CRC) and refuses to engage, as it must.
+        # trip ratio (a bad frame costs 5, a good one drains 1, three bad in a row trip) even
+        # when a loaded host slows the driver to a fifth of its rate: 10 Hz on the trigger
+        # (500 Hz good), 1 Hz on the 100 Hz inputs. imcd rejects them and stays engaged; at
+        # rates near the trip ratio it faults (CRC) and refuses to engage, as it must. A stall
+        # of the driver alone can still let bad frames pile up and trip a stream: imcd then
+        # faults, the driver engages it again and the figures count it.
         local id msg gap
-        for spec in 210:VEHICLE_DYNAMICS:50 200:WHEEL_SPEEDS:500 110:CRUISE_CMD:500; do
+        for spec in 210:VEHICLE_DYNAMICS:100 200:WHEEL_SPEEDS:1000 110:CRUISE_CMD:1000; do
             IFS=: read -r id msg gap <<<"$spec"
             cangen vcan0 -g "$gap" -i -I "$id" -L "$(dlc "$msg")" \
                 -D "$("$EX/bench_latency_driver" --bad-crc-hex "$msg" --dbc "$DBC")" &

@@ -15,7 +15,7 @@ run() { # run SCEN SUBJ P50 ACTIVE (writes a driver JSON + extra JSON into $W/wo
     mkdir -p "$d"
     cat >"$d/$1.$2.json" <<EOF
 {"n": 100, "p50_us": $3, "p99_us": $(($3 * 2)), "p999_us": $(($3 * 3)), "max_us": $(($3 * 4)),
- "unanswered": 1, "driver_rx_drops": 0, "extra_answers": 4, "ambiguous_pairs": 5, "active_answers": $4, "frames_asked": 100, "capped": false}
+ "unanswered": 1, "driver_rx_drops": 0, "extra_answers": 4, "ambiguous_pairs": 5, "active_answers": $4, "left_active": 0, "frames_asked": 100, "capped": false}
 EOF
     if [[ $2 == imcd ]]; then
         echo '{"vcan0_rx_dropped": 2, "vcan0_tx_dropped": 0, "imcd_log": {"ticks": 120, "overruns": 3, "rx_channel_drops": 0, "send_drops": 0, "lateness_p99_us": 9, "compute_p99_us": 4, "state": "active"}}' >"$d/$1.$2.extra.json"
