@@ -449,6 +449,50 @@ fn speed_source_defaults_to_vehicle_speed_and_the_trigger_is_its_frame() {
 }
 
 #[test]
+fn only_an_intact_speed_source_frame_steps_the_frame_triggered_loop() {
+    // A frame that fails a receive check carries no new measurement: ticking on it would let
+    // a faulty or foreign node set the loop's rate.
+    let mut s = Senders::new();
+    let (mut inputs, k) = healthy_inputs(&mut s, SpeedSource::VehicleSpeed);
+    let good = s.dynamics(V_MPS, false);
+    let role = inputs.on_frame(&rx(good, t(k)));
+    assert!(
+        inputs.steps_loop(role),
+        "an intact trigger frame steps the loop"
+    );
+    let mut bad_crc = s.dynamics(V_MPS, false);
+    bad_crc.data_mut()[0] ^= 0x55;
+    let role = inputs.on_frame(&rx(bad_crc, t(k + 1)));
+    assert_eq!(role, FrameRole::VehicleDynamics);
+    assert!(
+        !inputs.steps_loop(role),
+        "a bad-CRC trigger frame must not step the loop"
+    );
+    // The corrupted frame's counter was not trusted, so the next good one is judged a skip;
+    // the one after it is intact again.
+    inputs.on_frame(&rx(s.dynamics(V_MPS, false), t(k + 2)));
+    let role = inputs.on_frame(&rx(s.dynamics(V_MPS, false), t(k + 2) + MS));
+    assert!(inputs.steps_loop(role));
+    // A repeated counter (a duplicate) and a skipped one are not new measurements either.
+    let dup = s.dynamics(V_MPS, false);
+    inputs.on_frame(&rx(dup.clone(), t(k + 3)));
+    let role = inputs.on_frame(&rx(dup, t(k + 3) + MS));
+    assert!(
+        !inputs.steps_loop(role),
+        "a repeated counter must not step the loop"
+    );
+    s.lose_dynamics_frame();
+    let role = inputs.on_frame(&rx(s.dynamics(V_MPS, false), t(k + 5)));
+    assert!(
+        !inputs.steps_loop(role),
+        "a skipped counter must not step the loop"
+    );
+    // Other messages never step it, intact or not.
+    let role = inputs.on_frame(&rx(s.wheels(V_MPS), t(k + 6)));
+    assert!(!inputs.steps_loop(role));
+}
+
+#[test]
 fn speed_source_wheel_mean_controls_the_wheel_mean_and_triggers_on_wheel_speeds() {
     for cfg in [
         load_toml("[bus]\nspeed_source = \"wheel_mean\"\n", &[]).unwrap(),

@@ -224,6 +224,8 @@ pub struct BusInputs {
     pending_brake: bool,
     foreign: bool,
     foreign_frames: u64,
+    /// The last frame taken passed every receive check (CRC, counter, length, range).
+    last_ok: bool,
 }
 
 impl BusInputs {
@@ -261,6 +263,7 @@ impl BusInputs {
             pending_structure: None,
             pending_cancel: false,
             pending_brake: false,
+            last_ok: false,
             foreign: false,
             foreign_frames: 0,
         })
@@ -282,21 +285,24 @@ impl BusInputs {
     pub fn on_frame(&mut self, rx: &Received) -> FrameRole {
         let key = (rx.frame.id(), rx.frame.is_extended());
         let matches = |c: &MessageCodec| (c.id(), c.is_extended()) == key;
+        self.last_ok = false;
         if key == self.actuator_id {
             self.foreign = true;
             self.foreign_frames += 1;
             FrameRole::Foreign
         } else if matches(&self.wheels.codec) {
-            self.wheels.observe(rx);
+            self.last_ok = self.wheels.observe(rx) == RxEvent::Ok;
             FrameRole::WheelSpeeds
         } else if matches(&self.dynamics.codec) {
             let ev = self.dynamics.observe(rx);
+            self.last_ok = ev == RxEvent::Ok;
             if intact(ev) && self.dynamics.scratch[self.i_brake] >= 0.5 {
                 self.pending_brake = true;
             }
             FrameRole::VehicleDynamics
         } else if matches(&self.cruise.codec) {
             let ev = self.cruise.observe(rx);
+            self.last_ok = ev == RxEvent::Ok;
             let cancel =
                 intact(ev) && self.cruise.scratch[self.i_request] == signals::request::CANCEL;
             if cancel {
@@ -390,6 +396,15 @@ impl BusInputs {
     /// configured structure).
     pub fn has_structure(&self) -> bool {
         self.i_structure.is_some()
+    }
+
+    /// True when the frame just taken ([`BusInputs::on_frame`] returned `role`) steps the
+    /// frame-triggered loop: the speed source's, and intact. A frame that fails a receive check
+    /// (bad CRC, repeated or skipped counter, wrong length, out of range) carries no new
+    /// measurement; ticking on it would let a faulty or foreign node set the loop's rate,
+    /// which the controller was discretised for. The deadline tick covers its period.
+    pub fn steps_loop(&self, role: FrameRole) -> bool {
+        self.last_ok && self.is_trigger(role)
     }
 
     /// True when the frame is the one the frame-triggered loop steps on (the speed source's).
