@@ -343,6 +343,26 @@ pub trait BusRx: Send + 'static {
     fn recv(&mut self) -> impl Future<Output = Result<BusEvent, BusError>> + Send;
     /// The node's counters.
     fn stats(&self) -> BusStats;
+    /// This receiver as one that can also wait on the calling thread, with no async runtime
+    /// (`None`, the default: it can only be awaited). The frame-triggered daemon loop
+    /// receives through it on its own thread, so a frame reaches the controller with one
+    /// wake-up instead of a hop between threads.
+    fn blocking(&mut self) -> Option<&mut dyn BlockingRx> {
+        None
+    }
+}
+
+/// A receiver that waits on the calling thread (see [`BusRx::blocking`]). Same events,
+/// errors and counters as its [`BusRx::recv`]; the two may be mixed on one receiver.
+pub trait BlockingRx {
+    /// The next event, waiting at most `timeout` for it; `Ok(None)` when none came in time
+    /// (`Duration::ZERO`: only what is queued now). `Err` as for [`BusRx::recv`].
+    fn recv_timeout(&mut self, timeout: std::time::Duration)
+        -> Result<Option<BusEvent>, BusError>;
+    /// The most frames this receiver found queued at once since it was opened (frames read
+    /// back to back before its queue was empty): how deep the queue between the transport and
+    /// its reader got, in frames.
+    fn queue_high_water(&self) -> u64;
 }
 
 /// A node on a bus, before it is split into its two halves.

@@ -13,13 +13,12 @@
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use tokio::sync::mpsc;
-
 use super::bus::{
-    Bus, BusError, BusEvent, BusRx, BusState, BusStats, BusTx, Counters, DropReason, RxFilter,
-    SendOutcome,
+    BlockingRx, Bus, BusError, BusEvent, BusRx, BusState, BusStats, BusTx, Counters, DropReason,
+    RxFilter, SendOutcome,
 };
 use super::frame::{Frame, Received};
+use super::mem_queue::{self, Delivered, Empty, QueueRx, QueueTx};
 
 /// Where the in-memory bus takes its timestamps from.
 pub trait Clock: Send + Sync + 'static {
@@ -120,7 +119,7 @@ struct Slot {
     node: usize,
     filter: RxFilter,
     recv_own: bool,
-    queue: mpsc::Sender<BusEvent>,
+    queue: QueueTx,
     counters: Arc<Counters>,
 }
 
@@ -145,13 +144,13 @@ impl Medium {
 
 /// Queues `ev` for one slot; a full queue counts a receive drop. False if the node is gone.
 fn deliver(slot: &Slot, ev: BusEvent) -> bool {
-    match slot.queue.try_send(ev) {
-        Ok(()) => true,
-        Err(mpsc::error::TrySendError::Full(_)) => {
+    match slot.queue.deliver(ev) {
+        Delivered::Queued => true,
+        Delivered::Full => {
             Counters::bump(&slot.counters.rx_dropped);
             true
         }
-        Err(mpsc::error::TrySendError::Closed(_)) => false,
+        Delivered::Gone => false,
     }
 }
 
@@ -189,7 +188,7 @@ impl MemBus {
 
     /// Attaches a new node.
     pub fn node(&self, cfg: NodeConfig) -> MemNode {
-        let (queue, rx) = mpsc::channel(cfg.queue_len.max(1));
+        let (queue, rx) = mem_queue::queue(cfg.queue_len);
         let counters = Arc::new(Counters::default());
         let mut nodes = self.medium.lock();
         let node = nodes.next;
@@ -315,16 +314,17 @@ impl BusTx for MemTx {
     }
 }
 
-/// Receiving half of a [`MemNode`].
+/// Receiving half of a [`MemNode`]: awaited ([`BusRx`]) or waited for on the calling thread
+/// ([`BlockingRx`]).
 pub struct MemRx {
-    queue: mpsc::Receiver<BusEvent>,
+    queue: QueueRx,
     counters: Arc<Counters>,
 }
 
 impl MemRx {
     /// The next event if one is queued, without waiting (for tests driven step by step).
     pub fn try_recv(&mut self) -> Option<BusEvent> {
-        let ev = self.queue.try_recv().ok()?;
+        let ev = self.queue.try_pop().ok()?;
         self.count(&ev);
         Some(ev)
     }
@@ -340,13 +340,38 @@ impl MemRx {
 
 impl BusRx for MemRx {
     async fn recv(&mut self) -> Result<BusEvent, BusError> {
-        let ev = self.queue.recv().await.ok_or(BusError::Closed)?;
+        let ev = self.queue.pop().await.map_err(|_| BusError::Closed)?;
         self.count(&ev);
         Ok(ev)
     }
 
     fn stats(&self) -> BusStats {
         self.counters.snapshot()
+    }
+
+    fn blocking(&mut self) -> Option<&mut dyn BlockingRx> {
+        Some(self)
+    }
+}
+
+impl BlockingRx for MemRx {
+    fn recv_timeout(
+        &mut self,
+        timeout: std::time::Duration,
+    ) -> Result<Option<BusEvent>, BusError> {
+        match self.queue.pop_timeout(timeout) {
+            Ok(ev) => {
+                self.count(&ev);
+                Ok(Some(ev))
+            }
+            Err(Empty::Timeout) => Ok(None),
+            Err(Empty::Closed) => Err(BusError::Closed),
+        }
+    }
+
+    /// The longest the queue got (exact: measured at each delivery).
+    fn queue_high_water(&self) -> u64 {
+        self.queue.high_water()
     }
 }
 

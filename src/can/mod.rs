@@ -9,9 +9,10 @@
 pub mod bus;
 pub mod frame;
 pub mod mem;
+mod mem_queue;
 pub mod socketcan;
 
-pub use bus::{Bus, BusError, BusEvent, BusRx, BusState, BusStats, BusTx, RxFilter, SendOutcome};
+pub use bus::{BlockingRx, Bus, BusError, BusEvent, BusRx, BusState, BusStats, BusTx, RxFilter, SendOutcome};
 pub use frame::{Frame, FrameKind, Received};
 pub mod candump;
 pub mod codec;

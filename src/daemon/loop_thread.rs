@@ -16,7 +16,6 @@
 use std::ops::ControlFlow;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -26,6 +25,7 @@ use crate::safety::BusHealth;
 use super::clock;
 use super::config::{Config, DeadlineMissPolicy, Trigger};
 use super::control_loop::{ControlLoop, LoopHealth};
+use super::frame_source::{FrameSource, Wait};
 use super::health::{LoopHealth as SharedHealth, OverrunWindow};
 use super::logging::{self, RateLimited};
 use super::rx_task::RxShared;
@@ -109,7 +109,7 @@ pub(crate) struct LoopEnd {
 pub(crate) fn run<T: BusTx>(
     lp: &mut ControlLoop,
     tx: &T,
-    frames: &Receiver<Received>,
+    frames: &mut FrameSource<'_>,
     opts: &LoopOptions,
     stop: &AtomicBool,
     health: Arc<SharedHealth>,
@@ -123,8 +123,8 @@ pub(crate) fn run<T: BusTx>(
     let mut stats = Box::<LoopStats>::default();
     let mut state = LoopState::new(opts, health, rx);
     let run = catch_unwind(AssertUnwindSafe(|| match opts.trigger {
-        Trigger::Timer => timer_triggered(lp, tx, frames, &mut state, stop, &mut stats),
-        Trigger::Frame => frame_triggered(lp, tx, frames, &mut state, stop, &mut stats),
+        Trigger::Timer => timer_triggered(lp, tx, &mut *frames, &mut state, stop, &mut stats),
+        Trigger::Frame => frame_triggered(lp, tx, &mut *frames, &mut state, stop, &mut stats),
     }));
     let why = match run {
         Ok(why) => why,
@@ -137,7 +137,7 @@ pub(crate) fn run<T: BusTx>(
     if !matches!(why, EndReason::Panicked(_)) {
         let ramp = catch_unwind(AssertUnwindSafe(|| {
             safe_stop::release(lp, opts.period_ns, opts.release_ticks, |lp, now_ns| {
-                state.drain(frames, lp);
+                state.drain(&mut *frames, lp);
                 state.tick(lp, tx, now_ns, stats.overruns, 0, &stats);
             })
         }));
@@ -163,7 +163,7 @@ fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
 fn timer_triggered<T: BusTx>(
     lp: &mut ControlLoop,
     tx: &T,
-    frames: &Receiver<Received>,
+    frames: &mut FrameSource<'_>,
     state: &mut LoopState,
     stop: &AtomicBool,
     stats: &mut LoopStats,
@@ -175,7 +175,7 @@ fn timer_triggered<T: BusTx>(
             why = w;
             return ControlFlow::Break(());
         }
-        state.drain(frames, lp);
+        state.drain(&mut *frames, lp);
         state.tick(
             lp,
             tx,
@@ -198,7 +198,7 @@ fn timer_triggered<T: BusTx>(
 fn frame_triggered<T: BusTx>(
     lp: &mut ControlLoop,
     tx: &T,
-    frames: &Receiver<Received>,
+    frames: &mut FrameSource<'_>,
     state: &mut LoopState,
     stop: &AtomicBool,
     stats: &mut LoopStats,
@@ -219,20 +219,16 @@ fn frame_triggered<T: BusTx>(
         // Every frame is taken on the way; only a trigger frame ends the wait early.
         let mut trigger_t = None;
         loop {
-            let now = clock::now_ns();
-            if now >= deadline {
-                break;
-            }
-            match frames.recv_timeout(Duration::from_nanos(deadline - now)) {
-                Ok(r) => {
+            match frames.wait_until(deadline) {
+                Wait::Frame(r) => {
                     if state.take(lp, &r) {
                         trigger_t = Some(r.t_ns);
                         break;
                     }
                 }
-                Err(RecvTimeoutError::Timeout) => break,
+                Wait::Deadline => break,
                 // The receive thread is gone; end_requested says so at the next tick.
-                Err(RecvTimeoutError::Disconnected) => {
+                Wait::Closed => {
                     clock::sleep_until_ns(deadline);
                     break;
                 }
@@ -240,7 +236,7 @@ fn frame_triggered<T: BusTx>(
         }
         // Trigger frames queued behind this one did not get a tick of their own: overruns.
         let mut missed = 0;
-        while let Ok(r) = frames.try_recv() {
+        while let Some(r) = frames.try_take() {
             if state.take(lp, &r) {
                 missed += 1;
                 trigger_t = Some(r.t_ns);
@@ -256,6 +252,7 @@ fn frame_triggered<T: BusTx>(
         };
         stats.overruns += skipped;
         stats.lateness.record(lateness_ns);
+        state.queue_hw = frames.queue_high_water();
         state.tick(lp, tx, wake, stats.overruns, lateness_ns, stats);
         let end = clock::now_ns();
         stats.compute.record(end.saturating_sub(wake));
@@ -285,6 +282,8 @@ struct LoopState {
     /// Consecutive ticks whose every frame was dropped.
     unsent_ticks: u32,
     send_fail_periods: u32,
+    /// The receive queue's high-water mark, frames ([`FrameSource::queue_high_water`]).
+    queue_hw: u64,
 }
 
 impl LoopState {
@@ -304,6 +303,7 @@ impl LoopState {
             send_drops: 0,
             unsent_ticks: 0,
             send_fail_periods: opts.send_fail_periods.max(1),
+            queue_hw: 0,
         }
     }
 
@@ -327,10 +327,11 @@ impl LoopState {
         lp.inputs().is_trigger(role)
     }
 
-    fn drain(&mut self, frames: &Receiver<Received>, lp: &mut ControlLoop) {
-        while let Ok(r) = frames.try_recv() {
+    fn drain(&mut self, frames: &mut FrameSource<'_>, lp: &mut ControlLoop) {
+        while let Some(r) = frames.try_take() {
             lp.on_frame(&r);
         }
+        self.queue_hw = frames.queue_high_water();
     }
 
     fn send_ok(&self) -> bool {
@@ -413,6 +414,8 @@ impl LoopState {
                 compute_p99_us = c.p99_ns / 1000,
                 rx_channel_drops = self.rx.drops.load(Ordering::Relaxed),
                 rx_errors = self.rx.errors.load(Ordering::Relaxed),
+                rx_queue_hw = self.queue_hw,
+                rx_kernel_drops = tx.stats().rx_dropped,
                 send_drops = self.send_drops,
                 log_lines_dropped = logging::dropped_lines(),
                 state = %out.safety.state,

@@ -11,6 +11,7 @@ pub mod control_loop;
 pub mod dbc_check;
 pub mod exit;
 pub mod files;
+mod frame_source;
 pub mod health;
 pub mod histogram;
 pub mod logging;

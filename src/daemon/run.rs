@@ -4,8 +4,10 @@
 //!
 //! Threads:
 //! - `imcd-rx` runs a current-thread tokio runtime: it receives frames and bus events and
-//!   hands them to the control thread through a bounded, preallocated channel.
-//! - `imcd-loop` is the only thread that sends: it drains the channel, runs one
+//!   hands them to the control thread through a bounded, preallocated channel. Not started
+//!   in frame mode over a receiver that can wait on its thread (SocketCAN, the in-memory
+//!   bus): there `imcd-loop` receives itself ([`super::frame_source`]).
+//! - `imcd-loop` is the only thread that sends: it takes the received frames, runs one
 //!   [`ControlLoop::tick`], sends ACTUATOR_CMD (and IMCD_STATUS), feeds the watchdog's health,
 //!   and on stop sends the safe command as the very last frame.
 //! - `imcd-watchdog` pings systemd while the loop is healthy.
@@ -17,11 +19,12 @@ use std::time::{Duration, Instant};
 
 use crate::can::bus::{FrameId, RxFilter};
 use crate::can::socketcan::{SocketCanBus, SocketCanConfig};
-use crate::can::{Bus, Dbc, Received};
+use crate::can::{Bus, BusRx, Dbc, Received};
 
 use super::clock;
-use super::config::Config;
+use super::config::{Config, Trigger};
 use super::control_loop::ControlLoop;
+use super::frame_source::FrameSource;
 use super::health::LoopHealth as SharedHealth;
 use super::loop_thread::{self, EndReason, LoopEnd, LoopOptions};
 use super::notify::{Notifier, Watchdog};
@@ -202,18 +205,36 @@ pub fn run_on<B: Bus>(
     stop: Arc<AtomicBool>,
     health: Arc<SharedHealth>,
 ) -> Result<RunReport, RunError> {
-    let (tx, rx) = bus.split();
+    let (tx, mut rx) = bus.split();
     let shared = Arc::new(RxShared::new());
-    let (frame_tx, frame_rx) = sync_channel::<Received>(CHANNEL);
-    let rx_thread = rx_task::spawn(rx, frame_tx, stop.clone(), shared.clone(), stamp)
-        .map_err(|e| RunError::Thread("receive", e))?;
-    let loop_stop = stop.clone();
     let opts = *opts;
-    let handle = std::thread::Builder::new()
-        .name("imcd-loop".into())
-        .spawn(move || {
-            loop_thread::run(&mut lp, &tx, &frame_rx, &opts, &loop_stop, health, shared)
-        });
+    let loop_stop = stop.clone();
+    // Frame mode over a receiver that can wait on the calling thread: the control thread
+    // receives itself (one wake-up per trigger frame, no thread hop); see frame_source.
+    let inline = opts.trigger == Trigger::Frame && rx.blocking().is_some();
+    let (handle, rx_thread) = if inline {
+        let handle = std::thread::Builder::new()
+            .name("imcd-loop".into())
+            .spawn(move || {
+                let Some(brx) = rx.blocking() else {
+                    unreachable!("checked above: the receiver waits on its thread")
+                };
+                let mut frames = FrameSource::inline(brx, shared.clone(), stamp);
+                loop_thread::run(&mut lp, &tx, &mut frames, &opts, &loop_stop, health, shared)
+            });
+        (handle, None)
+    } else {
+        let (frame_tx, frame_rx) = sync_channel::<Received>(CHANNEL);
+        let rx_thread = rx_task::spawn(rx, frame_tx, stop.clone(), shared.clone(), stamp)
+            .map_err(|e| RunError::Thread("receive", e))?;
+        let handle = std::thread::Builder::new()
+            .name("imcd-loop".into())
+            .spawn(move || {
+                let mut frames = FrameSource::channel(&frame_rx);
+                loop_thread::run(&mut lp, &tx, &mut frames, &opts, &loop_stop, health, shared)
+            });
+        (handle, Some(rx_thread))
+    };
     let handle = match handle {
         Ok(h) => h,
         Err(e) => {
@@ -231,14 +252,16 @@ pub fn run_on<B: Bus>(
         },
     });
     stop.store(true, Ordering::Release);
-    let t = Instant::now();
-    while !rx_thread.is_finished() && t.elapsed() < RX_JOIN_WAIT {
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    if rx_thread.is_finished() {
-        let _ = rx_thread.join();
-    } else {
-        tracing::warn!("the receive thread did not stop within {RX_JOIN_WAIT:?}; leaving it");
+    if let Some(rx_thread) = rx_thread {
+        let t = Instant::now();
+        while !rx_thread.is_finished() && t.elapsed() < RX_JOIN_WAIT {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        if rx_thread.is_finished() {
+            let _ = rx_thread.join();
+        } else {
+            tracing::warn!("the receive thread did not stop within {RX_JOIN_WAIT:?}; leaving it");
+        }
     }
     match (end.why, end.safe) {
         (EndReason::Panicked(m), _) => Err(RunError::LoopPanicked(m)),

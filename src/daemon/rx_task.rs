@@ -22,7 +22,7 @@ use super::logging::RateLimited;
 
 /// Pause after a receive error that says the interface is gone, so a transport that keeps
 /// failing at once cannot spin the thread.
-const GONE_BACKOFF: Duration = Duration::from_millis(10);
+pub(crate) const GONE_BACKOFF: Duration = Duration::from_millis(10);
 
 /// What the receive thread shares with the loop thread besides the frame channel.
 #[derive(Debug)]
@@ -178,8 +178,9 @@ pub(crate) fn spawn<R: BusRx>(
 }
 
 /// The receive side's view of the bus: the transport's last reported state and whether a
-/// receive error said the interface is gone.
-struct Link {
+/// receive error said the interface is gone. Used by the receive thread and, in frame mode
+/// over a [`crate::can::BlockingRx`], by the control thread ([`super::frame_source`]).
+pub(crate) struct Link {
     shared: Arc<RxShared>,
     transport: BusHealth,
     gone: bool,
@@ -187,7 +188,7 @@ struct Link {
 }
 
 impl Link {
-    fn new(shared: Arc<RxShared>) -> Self {
+    pub(crate) fn new(shared: Arc<RxShared>) -> Self {
         Link {
             shared,
             transport: BusHealth::Ok,
@@ -205,7 +206,7 @@ impl Link {
     }
 
     /// Takes one event; returns the frame to hand on, if it is one.
-    fn event(&mut self, ev: BusEvent) -> Option<Received> {
+    pub(crate) fn event(&mut self, ev: BusEvent) -> Option<Received> {
         let state = match ev {
             BusEvent::Frame(r) => {
                 self.recovered();
@@ -236,7 +237,7 @@ impl Link {
     }
 
     /// Takes one receive error; returns its kind.
-    fn error(&mut self, e: &BusError) -> RxErrorKind {
+    pub(crate) fn error(&mut self, e: &BusError) -> RxErrorKind {
         self.shared.errors.fetch_add(1, Ordering::Relaxed);
         let kind = classify(e);
         if kind == RxErrorKind::Gone && !self.gone {

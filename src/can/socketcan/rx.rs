@@ -3,7 +3,7 @@
 use std::collections::VecDeque;
 use std::io;
 use std::sync::Arc;
-use std::time::SystemTime;
+use std::time::{Duration, Instant, SystemTime};
 
 use socketcan::{CanAnyFrame, CanFdSocket, CanTimestamps, Socket as _};
 
@@ -12,7 +12,7 @@ use tokio::io::Interest;
 
 use super::wire::{self, Decoded, RecvFailure};
 use super::{open_socket, sys, FdRef, Shared};
-use crate::can::bus::{error_events, BusError, BusEvent, BusRx, BusState, BusStats, Counters};
+use crate::can::bus::{error_events, BlockingRx, BusError, BusEvent, BusRx, BusState, BusStats, Counters};
 use crate::can::frame::Received;
 
 /// Receiving half of a [`SocketCanBus`](super::SocketCanBus).
@@ -31,6 +31,14 @@ pub struct SocketCanRx {
     state: BusState,
     /// Events decoded but not yet returned (an error frame can mean several).
     pending: VecDeque<BusEvent>,
+    /// Blocking receive: the last read found the socket empty (wait before reading again).
+    drained: bool,
+    /// Blocking receive: frames read since the socket was last seen empty.
+    run: u64,
+    /// Blocking receive: the longest such run (the receive queue's high-water, in frames).
+    high_water: u64,
+    /// Blocking receive while down: when to look at the interface next.
+    next_up_check: Option<Instant>,
 }
 
 fn unix_ns(t: SystemTime) -> u64 {
@@ -53,6 +61,10 @@ impl SocketCanRx {
             down: !up,
             state: if up { BusState::Active } else { BusState::Down },
             pending,
+            drained: false,
+            run: 0,
+            high_water: 0,
+            next_up_check: None,
         }
     }
 
@@ -91,6 +103,11 @@ impl SocketCanRx {
                 Err(_would_block) => continue,
             }
         };
+        self.took(res)
+    }
+
+    /// Queues the events of one read's result (a frame, an error frame, down or gone).
+    fn took(&mut self, res: io::Result<(CanAnyFrame, CanTimestamps)>) -> Result<(), BusError> {
         match res {
             Ok((frame, ts)) => self.on_frame(frame, ts),
             // A datagram that is no frame (wrong size) or whose control messages did not fit:
@@ -153,44 +170,52 @@ impl SocketCanRx {
     /// Polls until the interface is up again (reopening it if it was re-created), then queues
     /// `State(Active)`.
     async fn wait_up(&mut self) -> Result<(), BusError> {
-        let iface = self.shared.cfg.iface.clone();
-        loop {
-            match (sys::ifindex(&iface), self.fd.is_some()) {
-                (None, true) => self.go_down(true),
-                (Some(idx), true) if idx != self.ifindex => self.go_down(true),
-                _ => {}
-            }
-            if self.fd.is_none() {
-                match open_socket(&self.shared.cfg) {
-                    Ok((fd, idx)) => {
-                        let fd = Arc::new(fd);
-                        *self.shared.sock_mut() = Some(fd.clone());
-                        self.fd = Some(fd);
-                        self.ifindex = idx;
-                        tracing::info!(%iface, "CAN interface re-created: socket reopened");
-                    }
-                    Err(BusError::NoSuchInterface { .. }) => {}
-                    Err(e) => tracing::debug!(%iface, "reopen failed: {e}"),
-                }
-            }
-            if let Some(fd) = &self.fd {
-                match sys::iface_up(fd, &iface) {
-                    Ok(true) => {
-                        self.down = false;
-                        self.state = BusState::Active;
-                        Counters::bump(&self.shared.counters.down_events);
-                        self.pending.push_back(BusEvent::State(BusState::Active));
-                        tracing::info!(%iface, "CAN interface up again");
-                        return Ok(());
-                    }
-                    Ok(false) => {}
-                    // Vanished between the index check and the ioctl: next round reopens.
-                    Err(e) if e.raw_os_error() == Some(libc::ENODEV) => {}
-                    Err(e) => return Err(self.shared.io("ioctl(SIOCGIFFLAGS)", e)),
-                }
-            }
+        while !self.check_up()? {
             tokio::time::sleep(self.shared.cfg.down_poll).await;
         }
+        Ok(())
+    }
+
+    /// One look at a down interface: reopens the socket if the interface was re-created;
+    /// once it is up, queues `State(Active)` and returns true.
+    fn check_up(&mut self) -> Result<bool, BusError> {
+        let iface = self.shared.cfg.iface.clone();
+        match (sys::ifindex(&iface), self.fd.is_some()) {
+            (None, true) => self.go_down(true),
+            (Some(idx), true) if idx != self.ifindex => self.go_down(true),
+            _ => {}
+        }
+        if self.fd.is_none() {
+            match open_socket(&self.shared.cfg) {
+                Ok((fd, idx)) => {
+                    let fd = Arc::new(fd);
+                    *self.shared.sock_mut() = Some(fd.clone());
+                    self.fd = Some(fd);
+                    self.ifindex = idx;
+                    tracing::info!(%iface, "CAN interface re-created: socket reopened");
+                }
+                Err(BusError::NoSuchInterface { .. }) => {}
+                Err(e) => tracing::debug!(%iface, "reopen failed: {e}"),
+            }
+        }
+        if let Some(fd) = &self.fd {
+            match sys::iface_up(fd, &iface) {
+                Ok(true) => {
+                    self.down = false;
+                    self.state = BusState::Active;
+                    self.next_up_check = None;
+                    Counters::bump(&self.shared.counters.down_events);
+                    self.pending.push_back(BusEvent::State(BusState::Active));
+                    tracing::info!(%iface, "CAN interface up again");
+                    return Ok(true);
+                }
+                Ok(false) => {}
+                // Vanished between the index check and the ioctl: next round reopens.
+                Err(e) if e.raw_os_error() == Some(libc::ENODEV) => {}
+                Err(e) => return Err(self.shared.io("ioctl(SIOCGIFFLAGS)", e)),
+            }
+        }
+        Ok(false)
     }
 }
 
@@ -210,5 +235,77 @@ impl BusRx for SocketCanRx {
 
     fn stats(&self) -> BusStats {
         self.shared.stats()
+    }
+
+    fn blocking(&mut self) -> Option<&mut dyn BlockingRx> {
+        Some(self)
+    }
+}
+
+/// Waiting on the calling thread: `ppoll` on the socket up to the timeout, then non-blocking
+/// reads until it is empty. No runtime, no other thread: a frame costs the reader one
+/// wake-up. The reads after an empty read go straight to `ppoll` (the socket was just seen
+/// empty), so a steady stream costs one `ppoll` and one read per frame plus the read that
+/// finds the socket empty.
+impl BlockingRx for SocketCanRx {
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<BusEvent>, BusError> {
+        let end = Instant::now().checked_add(timeout);
+        loop {
+            if let Some(ev) = self.pending.pop_front() {
+                return Ok(Some(ev));
+            }
+            let left = || end.map_or(Duration::MAX, |e| e.saturating_duration_since(Instant::now()));
+            if self.down {
+                let now = Instant::now();
+                let next = match self.next_up_check {
+                    Some(t) if now < t => t,
+                    _ => {
+                        if self.check_up()? {
+                            continue;
+                        }
+                        *self.next_up_check.insert(now + self.shared.cfg.down_poll)
+                    }
+                };
+                let wait = left();
+                if wait.is_zero() {
+                    return Ok(None);
+                }
+                std::thread::sleep(wait.min(next.saturating_duration_since(now)));
+                continue;
+            }
+            let Some(fd) = self.fd.clone() else {
+                self.go_down(true);
+                continue;
+            };
+            if self.drained {
+                let wait = left();
+                if wait.is_zero() {
+                    return Ok(None);
+                }
+                match sys::wait_readable(&fd, wait) {
+                    Ok(true) => self.drained = false,
+                    Ok(false) => return Ok(None),
+                    Err(e) if e.raw_os_error() == Some(libc::EINTR) => continue,
+                    Err(e) => return Err(self.shared.io("ppoll", e)),
+                }
+            }
+            match fd.read_frame_with_timestamps() {
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
+                    self.drained = true;
+                    self.run = 0;
+                }
+                res => {
+                    if res.is_ok() {
+                        self.run += 1;
+                        self.high_water = self.high_water.max(self.run);
+                    }
+                    self.took(res)?;
+                }
+            }
+        }
+    }
+
+    fn queue_high_water(&self) -> u64 {
+        self.high_water
     }
 }

@@ -142,3 +142,26 @@ pub fn iface_up(sock: &CanFdSocket, iface: &str) -> io::Result<bool> {
     }
     Ok(libc::c_int::from(req.flags) & libc::IFF_UP != 0)
 }
+
+/// Waits up to `timeout` for `sock` to be readable or in error (`ppoll`); false on timeout.
+/// An error condition (the interface went down: `sk_err`) counts as readable: the next read
+/// returns it.
+pub fn wait_readable(sock: &CanFdSocket, timeout: std::time::Duration) -> io::Result<bool> {
+    let mut pfd = libc::pollfd {
+        fd: sock.as_raw_fd(),
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let secs = timeout.as_secs().min(libc::time_t::MAX as u64);
+    let ts = libc::timespec {
+        tv_sec: secs as libc::time_t,
+        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+    };
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask.
+    let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+    match r {
+        r if r < 0 => Err(io::Error::last_os_error()),
+        0 => Ok(false),
+        _ => Ok(true),
+    }
+}
