@@ -16,7 +16,8 @@ use std::time::{Duration, Instant};
 
 use imcd::can::mem::{Clock as MemClock, MemBus, MemControl, MemRx, MemTx, NodeConfig, TxFault};
 use imcd::can::{
-    Bus, BusError, BusEvent, BusRx, BusState, BusStats, BusTx, Dbc, Frame, SendOutcome,
+    BlockingRx, Bus, BusError, BusEvent, BusRx, BusState, BusStats, BusTx, Dbc, Frame,
+    SendOutcome,
 };
 use imcd::daemon::config::{load_from, Config, DeadlineMissPolicy, Overrides, Trigger};
 use imcd::daemon::control_loop::ControlLoop;
@@ -369,6 +370,23 @@ impl BusRx for HookRx {
     fn stats(&self) -> BusStats {
         self.inner.stats()
     }
+    fn blocking(&mut self) -> Option<&mut dyn BlockingRx> {
+        Some(self)
+    }
+}
+
+/// The same hooks when the control thread receives itself (frame mode).
+impl BlockingRx for HookRx {
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<BusEvent>, BusError> {
+        let e = self.errors.lock().unwrap().pop_front();
+        if let Some(e) = e {
+            return Err(e);
+        }
+        self.inner.recv_timeout(timeout)
+    }
+    fn queue_high_water(&self) -> u64 {
+        self.inner.queue_high_water()
+    }
 }
 
 struct HookBus<R> {
@@ -672,6 +690,145 @@ fn frame_trigger_deadline_miss_policy_exit_ends_the_run() {
     sim.quit();
     assert!(matches!(r, Err(RunError::DeadlineMiss(_))), "{r:?}");
     assert!(is_safe(*sim.actuators().last().unwrap()));
+}
+
+/// Frame mode receives on the control thread (no receive thread): with every input frame
+/// gone, the wait still ends at each deadline, so the loop ticks every period, faults on
+/// stale input and sends the safe command.
+#[test]
+fn frame_trigger_receiving_itself_ticks_every_period_when_every_frame_stops() {
+    let s = setup();
+    let mut sim = Sim::new(&s.dbc);
+    let (stop, h) = start(s.lp, frame_mode(&s.cfg), sim.daemon_node());
+    sim.engage(25.0);
+    std::thread::sleep(Duration::from_millis(200));
+    let before = sim.actuators().len();
+    for k in [&sim.knobs.wheel, &sim.knobs.dynamics, &sim.knobs.cruise] {
+        k.store(false, Ordering::Relaxed);
+    }
+    std::thread::sleep(Duration::from_secs(1));
+    let acts = sim.actuators();
+    let during = &acts[before..];
+    stop.store(true, Ordering::Release);
+    let r = join_within(h, Duration::from_secs(2)).expect("a clean stop");
+    sim.quit();
+    assert!(r.inline_receive, "frame mode over the in-memory bus receives inline");
+    // Not a timing figure: one tick per period would be 100; none is the defect.
+    assert!(during.len() >= 20, "{} frames in 1 s", during.len());
+    assert!(is_safe(*during.last().unwrap()), "{:?}", during.last());
+    assert!(sim
+        .statuses()
+        .iter()
+        .any(|&(st, f)| st == STATE_FAULT && f & 1 != 0));
+}
+
+/// Frame mode, receiving inline: a bus-off event and receive errors saying the interface is
+/// gone reach the envelope (BUS_OFF, then BUS_DOWN on the deadline ticks while no frame
+/// comes), and BUS_DOWN clears when frames flow again.
+#[test]
+fn frame_trigger_receiving_itself_reports_bus_off_and_bus_down() {
+    let s = setup();
+    let mut sim = Sim::new(&s.dbc);
+    let node = sim.daemon_node();
+    let ctl = node.control();
+    let (tx, rx) = node.split();
+    let errors = Arc::new(Mutex::new(VecDeque::new()));
+    let bus = HookBus {
+        tx: HookTx {
+            inner: tx,
+            hooks: Arc::new(TxHooks::default()),
+        },
+        rx: HookRx {
+            inner: rx,
+            errors: errors.clone(),
+        },
+    };
+    let (stop, h) = start(s.lp, frame_mode(&s.cfg), bus);
+    sim.engage(25.0);
+    let before = sim.statuses().len();
+    assert!(ctl.inject(BusEvent::State(BusState::BusOff)));
+    std::thread::sleep(Duration::from_millis(300));
+    let off = sim.statuses()[before..].to_vec();
+    assert!(ctl.inject(BusEvent::State(BusState::Active)));
+    std::thread::sleep(Duration::from_millis(200));
+    let before = sim.statuses().len();
+    // Gone for about 300 ms (each error is followed by a 10 ms back-off), then frames again.
+    errors
+        .lock()
+        .unwrap()
+        .extend((0..30).map(|_| io_error(libc::ENODEV)));
+    std::thread::sleep(Duration::from_millis(800));
+    let down = sim.statuses()[before..].to_vec();
+    stop.store(true, Ordering::Release);
+    let r = join_within(h, Duration::from_secs(2)).expect("a clean stop");
+    sim.quit();
+    assert!(r.inline_receive);
+    assert!(
+        off.iter().any(|&(_, f)| f & BUS_OFF_BIT != 0),
+        "BUS_OFF reported: {off:?}"
+    );
+    let first_down = down
+        .iter()
+        .position(|&(_, f)| f & BUS_DOWN_BIT != 0)
+        .unwrap_or_else(|| panic!("BUS_DOWN reported: {down:?}"));
+    assert!(
+        down[first_down..].iter().any(|&(_, f)| f & BUS_DOWN_BIT == 0),
+        "BUS_DOWN clears: {down:?}"
+    );
+}
+
+/// Frame mode, receiving inline: the queue between the bus and the controller is the
+/// transport's own; when the loop stalls it fills, overflows and the drops are counted, and
+/// its high-water mark is the queue's length.
+#[test]
+fn frame_trigger_receiving_itself_counts_receive_queue_drops() {
+    const QUEUE: usize = 64;
+    let s = setup();
+    let mut sim = Sim::new(&s.dbc);
+    let node = sim.bus.node(NodeConfig {
+        queue_len: QUEUE,
+        ..NodeConfig::default()
+    });
+    let ctl = node.control();
+    let (tx, rx) = node.split();
+    let hooks = Arc::new(TxHooks::default());
+    let bus = HookBus {
+        tx: HookTx {
+            inner: tx,
+            hooks: hooks.clone(),
+        },
+        rx,
+    };
+    let (stop, h) = start(s.lp, frame_mode(&s.cfg), bus);
+    sim.engage(25.0);
+    // The loop stalls in a send for 300 ms while 500 frames arrive.
+    hooks.delay_us.store(300_000, Ordering::Relaxed);
+    std::thread::sleep(Duration::from_millis(30));
+    hooks.delay_us.store(0, Ordering::Relaxed);
+    let f = s
+        .dbc
+        .message("WHEEL_SPEEDS")
+        .unwrap()
+        .encode_named(
+            &[
+                ("WHEEL_SPEED_FL", 20.0),
+                ("WHEEL_SPEED_FR", 20.0),
+                ("WHEEL_SPEED_RL", 20.0),
+                ("WHEEL_SPEED_RR", 20.0),
+            ],
+            0,
+        )
+        .unwrap();
+    for _ in 0..500 {
+        ctl.inject(BusEvent::Frame(imcd::can::Received { frame: f, t_ns: 1 }));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    stop.store(true, Ordering::Release);
+    let r = join_within(h, Duration::from_secs(2)).expect("a clean stop");
+    sim.quit();
+    assert!(r.inline_receive);
+    assert!(r.rx_dropped >= 500 - QUEUE as u64, "{} dropped", r.rx_dropped);
+    assert_eq!(r.rx_queue_hw, QUEUE as u64);
 }
 
 // ---------------------------------------------------------------------------------------

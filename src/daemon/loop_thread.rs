@@ -102,6 +102,10 @@ pub(crate) struct LoopEnd {
     pub why: EndReason,
     pub stats: LoopStats,
     pub safe: SafeSend,
+    /// The receive queue's high-water mark, frames.
+    pub rx_queue_hw: u64,
+    /// Frames the transport dropped before they were read (kernel: `SO_MEMINFO`).
+    pub rx_dropped: u64,
 }
 
 /// Runs the loop on the calling thread until it has to end, then sends the safe command:
@@ -150,6 +154,8 @@ pub(crate) fn run<T: BusTx>(
         why,
         stats: *stats,
         safe,
+        rx_queue_hw: frames.queue_high_water(),
+        rx_dropped: tx.stats().rx_dropped,
     }
 }
 

@@ -186,6 +186,14 @@ pub fn run(cfg: &Config, prepared: &Prepared) -> Result<(), RunError> {
 pub struct RunReport {
     /// The control thread's timing record.
     pub stats: super::ticker::LoopStats,
+    /// True when the control thread received the frames itself (frame mode over a
+    /// [`crate::can::BlockingRx`]), false when the receive thread handed them over.
+    pub inline_receive: bool,
+    /// The receive queue's high-water mark, frames: the receive thread's channel, or inline
+    /// the transport's own queue ([`crate::can::BlockingRx::queue_high_water`]).
+    pub rx_queue_hw: u64,
+    /// Frames the transport dropped before they were read (a full socket receive queue).
+    pub rx_dropped: u64,
 }
 
 /// How long to wait for the receive thread once the loop ended: a thread stuck in a driver
@@ -212,6 +220,9 @@ pub fn run_on<B: Bus>(
     // Frame mode over a receiver that can wait on the calling thread: the control thread
     // receives itself (one wake-up per trigger frame, no thread hop); see frame_source.
     let inline = opts.trigger == Trigger::Frame && rx.blocking().is_some();
+    if inline {
+        tracing::info!("frame trigger: the control thread receives the frames itself");
+    }
     let (handle, rx_thread) = if inline {
         let handle = std::thread::Builder::new()
             .name("imcd-loop".into())
@@ -246,6 +257,8 @@ pub fn run_on<B: Bus>(
     let end = handle.join().unwrap_or_else(|_| LoopEnd {
         why: EndReason::Panicked("while stopping".into()),
         stats: Default::default(),
+        rx_queue_hw: 0,
+        rx_dropped: 0,
         safe: SafeSend::NotSent {
             attempts: 0,
             reason: "the control loop panicked while stopping".into(),
@@ -263,12 +276,18 @@ pub fn run_on<B: Bus>(
             tracing::warn!("the receive thread did not stop within {RX_JOIN_WAIT:?}; leaving it");
         }
     }
+    let report = RunReport {
+        stats: end.stats,
+        inline_receive: inline,
+        rx_queue_hw: end.rx_queue_hw,
+        rx_dropped: end.rx_dropped,
+    };
     match (end.why, end.safe) {
         (EndReason::Panicked(m), _) => Err(RunError::LoopPanicked(m)),
         (_, SafeSend::NotSent { reason, .. }) => Err(RunError::SafeCommandNotSent(reason)),
         (EndReason::DeadlineMiss(n), _) => Err(RunError::DeadlineMiss(n)),
         (EndReason::ReceiveEnded, _) => Err(RunError::ReceiveEnded),
-        (EndReason::Stopped | EndReason::Signal, _) => Ok(RunReport { stats: end.stats }),
+        (EndReason::Stopped | EndReason::Signal, _) => Ok(report),
     }
 }
 
