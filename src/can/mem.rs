@@ -546,6 +546,47 @@ mod tests {
     }
 
     #[test]
+    fn blocking_receive_times_out_wakes_on_a_send_and_reports_its_high_water() {
+        use std::time::{Duration, Instant};
+        let bus = MemBus::new();
+        let (tx, _rx_a) = bus.node(NodeConfig::default()).split();
+        let (_tx_b, mut rx) = bus.node(NodeConfig::default()).split();
+        let t = Instant::now();
+        assert_eq!(rx.recv_timeout(Duration::from_millis(30)).unwrap(), None);
+        assert!(t.elapsed() >= Duration::from_millis(30));
+        for i in 0..3 {
+            tx.try_send(&f(0x40, &[i])).unwrap();
+        }
+        assert_eq!(rx.queue_high_water(), 3);
+        for i in 0..3 {
+            let ev = rx.recv_timeout(Duration::ZERO).unwrap();
+            assert_eq!(frame_of(ev).frame.data(), &[i]);
+        }
+        assert_eq!(rx.recv_timeout(Duration::ZERO).unwrap(), None);
+        let t = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(20));
+            tx.try_send(&f(0x33, &[3])).unwrap()
+        });
+        let ev = rx.recv_timeout(Duration::from_secs(5)).unwrap();
+        assert_eq!(frame_of(ev).frame.id(), 0x33);
+        t.join().unwrap();
+        drop(bus);
+        assert_eq!(rx.stats().received, 4);
+    }
+
+    #[test]
+    fn blocking_receive_says_closed_once_the_bus_is_gone() {
+        let bus = MemBus::new();
+        let (_tx, mut rx) = bus.node(NodeConfig::default()).split();
+        drop(_tx);
+        drop(bus);
+        assert!(matches!(
+            rx.recv_timeout(std::time::Duration::from_secs(1)),
+            Err(BusError::Closed)
+        ));
+    }
+
+    #[test]
     fn dropped_receiver_leaves_the_bus() {
         let bus = MemBus::new();
         let (tx, _rx) = bus.node(NodeConfig::default()).split();

@@ -410,6 +410,41 @@ mod tests {
     }
 
     #[test]
+    fn blocking_receive_reads_what_is_queued_then_waits_up_to_the_timeout() {
+        use crate::can::bus::BlockingRx;
+        let (_tx, mut rx, kernel) = node_on_a_pair();
+        let t = std::time::Instant::now();
+        assert_eq!(rx.recv_timeout(Duration::from_millis(30)).unwrap(), None);
+        assert!(t.elapsed() >= Duration::from_millis(30), "{:?}", t.elapsed());
+        for i in 0..3u8 {
+            kernel.send(&kernel_bytes(0x100 + u32::from(i), 0, &[i], false)).unwrap();
+        }
+        kernel
+            .send(&kernel_bytes(0x2000_0040, 0, &[0; 8], false)) // bus-off
+            .unwrap();
+        let mut ids = Vec::new();
+        while let Some(ev) = rx.recv_timeout(Duration::ZERO).unwrap() {
+            ids.push(match ev {
+                BusEvent::Frame(r) => r.frame.id(),
+                BusEvent::State(BusState::BusOff) => 0xB0FF,
+                _ => 0xE,
+            });
+        }
+        assert_eq!(ids, [0x100, 0x101, 0x102, 0xE, 0xB0FF]);
+        assert_eq!(rx.queue_high_water(), 4, "four datagrams were queued at once");
+        // A frame sent while the receiver waits wakes it.
+        let k = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(20));
+            kernel.send(&kernel_bytes(0x7, 0, &[], false)).unwrap();
+            kernel
+        });
+        let ev = rx.recv_timeout(Duration::from_secs(5)).unwrap();
+        assert!(matches!(ev, Some(BusEvent::Frame(r)) if r.frame.id() == 0x7), "{ev:?}");
+        drop(k.join());
+        assert_eq!(rx.stats().received, 4);
+    }
+
+    #[test]
     fn missing_interface_is_named_in_the_error() {
         for name in ["imcd-nosuch0", "", "a-name-longer-than-ifnamsiz"] {
             let err = SocketCanBus::open(SocketCanConfig::new(name))
