@@ -277,11 +277,9 @@ impl BlockingRx for SocketCanRx {
                 self.go_down(true);
                 continue;
             };
-            if self.drained {
-                let wait = left();
-                if wait.is_zero() {
-                    return Ok(None);
-                }
+            // Seen empty and time left: wait for it. No time left: one read says what is there.
+            let wait = left();
+            if self.drained && !wait.is_zero() {
                 match sys::wait_readable(&fd, wait) {
                     Ok(true) => self.drained = false,
                     Ok(false) => return Ok(None),
@@ -293,6 +291,9 @@ impl BlockingRx for SocketCanRx {
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
                     self.drained = true;
                     self.run = 0;
+                    if left().is_zero() {
+                        return Ok(None);
+                    }
                 }
                 res => {
                     if res.is_ok() {
