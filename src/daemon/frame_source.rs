@@ -160,7 +160,7 @@ impl InlineRx<'_> {
     }
 
     fn try_take(&mut self) -> Option<Received> {
-        if clock::now_ns() < self.backoff_until_ns {
+        if self.backoff_until_ns != 0 && clock::now_ns() < self.backoff_until_ns {
             return None;
         }
         loop {

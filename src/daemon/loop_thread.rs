@@ -403,7 +403,9 @@ impl LoopState {
             tracing::warn!(cause = %r, "engage request refused: STRUCTURE_REFUSED");
         }
         if self.window.healthy() {
-            self.health.mark_healthy(clock::now_ns());
+            // The tick's own time (its wake-up or deadline): no extra clock read, and never
+            // later than the truth, which is the watchdog's safe side.
+            self.health.mark_healthy(now_ns);
         } else if self.policy == DeadlineMissPolicy::Exit {
             self.failed = Some(self.window.overruns_in_window());
         }

@@ -249,12 +249,17 @@ impl BusRx for SocketCanRx {
 /// finds the socket empty.
 impl BlockingRx for SocketCanRx {
     fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<BusEvent>, BusError> {
-        let end = Instant::now().checked_add(timeout);
+        // No clock read for a zero timeout (the drain after each trigger frame).
+        let end = (!timeout.is_zero()).then(|| Instant::now().checked_add(timeout));
         loop {
             if let Some(ev) = self.pending.pop_front() {
                 return Ok(Some(ev));
             }
-            let left = || end.map_or(Duration::MAX, |e| e.saturating_duration_since(Instant::now()));
+            let left = || match end {
+                None => Duration::ZERO,
+                Some(None) => Duration::MAX,
+                Some(Some(e)) => e.saturating_duration_since(Instant::now()),
+            };
             if self.down {
                 let now = Instant::now();
                 let next = match self.next_up_check {
