@@ -67,6 +67,7 @@ sleep 0.2; kill \$cd_pid; wait \$cd_pid 2>/dev/null
 # Reported in the guest: its /proc/kallsyms names the guest kernel's symbols.
 [ -f "$out/perf.data" ] && perf report -i "$out/perf.data" --no-children --sort comm,dso,sym -g none --stdio \
   > "$out/report.txt" 2>/dev/null
+true
 GUEST
 chmod +x "$out/guest.sh"
 vmflags=()

@@ -7,7 +7,8 @@
 //!   deadline whatever else arrives: the staleness window after a frame-triggered tick, one
 //!   period after a deadline tick (so a lost trigger frame still gets a tick per period, the
 //!   stale-input fault and the envelope's release in periods). Trigger frames queued behind
-//!   a slow tick are overruns, as skipped deadlines are in timer mode.
+//!   a slow tick are overruns, as skipped deadlines are in timer mode. Over a receiver that
+//!   can wait on this thread the loop receives itself ([`FrameSource`]).
 //!
 //! Either way the thread also ends on SIGTERM/SIGINT ([`super::shutdown::requested`]), on the
 //! stop flag, when the receive thread has died, or by the deadline-miss policy; then, or after

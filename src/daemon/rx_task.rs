@@ -1,6 +1,8 @@
 //! The receive thread: a current-thread tokio runtime that takes frames from the bus and hands
 //! them to the loop thread through a bounded, preallocated channel (no lock on the hot path,
-//! no allocation per frame; a full channel drops and counts frames).
+//! no allocation per frame; a full channel drops and counts frames). Timer mode, and frame
+//! mode over a receiver that can only be awaited; otherwise frame mode receives on the loop
+//! thread ([`super::frame_source`]) with the same [`Link`].
 //!
 //! The bus state does not travel in that channel: it is published in an atomic beside it
 //! ([`RxShared::bus`]), so a bus-off or a lost interface behind a full channel is never lost
