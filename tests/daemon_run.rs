@@ -16,8 +16,7 @@ use std::time::{Duration, Instant};
 
 use imcd::can::mem::{Clock as MemClock, MemBus, MemControl, MemRx, MemTx, NodeConfig, TxFault};
 use imcd::can::{
-    BlockingRx, Bus, BusError, BusEvent, BusRx, BusState, BusStats, BusTx, Dbc, Frame,
-    SendOutcome,
+    BlockingRx, Bus, BusError, BusEvent, BusRx, BusState, BusStats, BusTx, Dbc, Frame, SendOutcome,
 };
 use imcd::daemon::config::{load_from, Config, DeadlineMissPolicy, Overrides, Trigger};
 use imcd::daemon::control_loop::ControlLoop;
@@ -712,7 +711,10 @@ fn frame_trigger_receiving_itself_ticks_every_period_when_every_frame_stops() {
     stop.store(true, Ordering::Release);
     let r = join_within(h, Duration::from_secs(2)).expect("a clean stop");
     sim.quit();
-    assert!(r.inline_receive, "frame mode over the in-memory bus receives inline");
+    assert!(
+        r.inline_receive,
+        "frame mode over the in-memory bus receives inline"
+    );
     // Not a timing figure: one tick per period would be 100; none is the defect.
     assert!(during.len() >= 20, "{} frames in 1 s", during.len());
     assert!(is_safe(*during.last().unwrap()), "{:?}", during.last());
@@ -772,7 +774,9 @@ fn frame_trigger_receiving_itself_reports_bus_off_and_bus_down() {
         .position(|&(_, f)| f & BUS_DOWN_BIT != 0)
         .unwrap_or_else(|| panic!("BUS_DOWN reported: {down:?}"));
     assert!(
-        down[first_down..].iter().any(|&(_, f)| f & BUS_DOWN_BIT == 0),
+        down[first_down..]
+            .iter()
+            .any(|&(_, f)| f & BUS_DOWN_BIT == 0),
         "BUS_DOWN clears: {down:?}"
     );
 }
@@ -827,7 +831,11 @@ fn frame_trigger_receiving_itself_counts_receive_queue_drops() {
     let r = join_within(h, Duration::from_secs(2)).expect("a clean stop");
     sim.quit();
     assert!(r.inline_receive);
-    assert!(r.rx_dropped >= 500 - QUEUE as u64, "{} dropped", r.rx_dropped);
+    assert!(
+        r.rx_dropped >= 500 - QUEUE as u64,
+        "{} dropped",
+        r.rx_dropped
+    );
     assert_eq!(r.rx_queue_hw, QUEUE as u64);
 }
 

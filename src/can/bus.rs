@@ -357,8 +357,7 @@ pub trait BusRx: Send + 'static {
 pub trait BlockingRx {
     /// The next event, waiting at most `timeout` for it; `Ok(None)` when none came in time
     /// (`Duration::ZERO`: only what is queued now). `Err` as for [`BusRx::recv`].
-    fn recv_timeout(&mut self, timeout: std::time::Duration)
-        -> Result<Option<BusEvent>, BusError>;
+    fn recv_timeout(&mut self, timeout: std::time::Duration) -> Result<Option<BusEvent>, BusError>;
     /// The most frames this receiver found queued at once since it was opened (frames read
     /// back to back before its queue was empty): how deep the queue between the transport and
     /// its reader got, in frames.

@@ -355,10 +355,7 @@ impl BusRx for MemRx {
 }
 
 impl BlockingRx for MemRx {
-    fn recv_timeout(
-        &mut self,
-        timeout: std::time::Duration,
-    ) -> Result<Option<BusEvent>, BusError> {
+    fn recv_timeout(&mut self, timeout: std::time::Duration) -> Result<Option<BusEvent>, BusError> {
         match self.queue.pop_timeout(timeout) {
             Ok(ev) => {
                 self.count(&ev);

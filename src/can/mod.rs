@@ -12,7 +12,9 @@ pub mod mem;
 mod mem_queue;
 pub mod socketcan;
 
-pub use bus::{BlockingRx, Bus, BusError, BusEvent, BusRx, BusState, BusStats, BusTx, RxFilter, SendOutcome};
+pub use bus::{
+    BlockingRx, Bus, BusError, BusEvent, BusRx, BusState, BusStats, BusTx, RxFilter, SendOutcome,
+};
 pub use frame::{Frame, FrameKind, Received};
 pub mod candump;
 pub mod codec;

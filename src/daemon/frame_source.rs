@@ -105,7 +105,10 @@ impl ChannelRx<'_> {
         if now >= deadline_ns {
             return Wait::Deadline;
         }
-        match self.rx.recv_timeout(Duration::from_nanos(deadline_ns - now)) {
+        match self
+            .rx
+            .recv_timeout(Duration::from_nanos(deadline_ns - now))
+        {
             Ok(r) => Wait::Frame(self.took(r)),
             Err(RecvTimeoutError::Timeout) => {
                 self.run = 0;
@@ -147,7 +150,10 @@ impl InlineRx<'_> {
                 clock::sleep_until_ns(self.backoff_until_ns.min(deadline_ns));
                 continue;
             }
-            match self.rx.recv_timeout(Duration::from_nanos(deadline_ns - now)) {
+            match self
+                .rx
+                .recv_timeout(Duration::from_nanos(deadline_ns - now))
+            {
                 Ok(Some(ev)) => {
                     if let Some(r) = self.link.event(ev) {
                         return Wait::Frame(self.stamped(r));

@@ -415,9 +415,15 @@ mod tests {
         let (_tx, mut rx, kernel) = node_on_a_pair();
         let t = std::time::Instant::now();
         assert_eq!(rx.recv_timeout(Duration::from_millis(30)).unwrap(), None);
-        assert!(t.elapsed() >= Duration::from_millis(30), "{:?}", t.elapsed());
+        assert!(
+            t.elapsed() >= Duration::from_millis(30),
+            "{:?}",
+            t.elapsed()
+        );
         for i in 0..3u8 {
-            kernel.send(&kernel_bytes(0x100 + u32::from(i), 0, &[i], false)).unwrap();
+            kernel
+                .send(&kernel_bytes(0x100 + u32::from(i), 0, &[i], false))
+                .unwrap();
         }
         kernel
             .send(&kernel_bytes(0x2000_0040, 0, &[0; 8], false)) // bus-off
@@ -431,7 +437,11 @@ mod tests {
             });
         }
         assert_eq!(ids, [0x100, 0x101, 0x102, 0xE, 0xB0FF]);
-        assert_eq!(rx.queue_high_water(), 4, "four datagrams were queued at once");
+        assert_eq!(
+            rx.queue_high_water(),
+            4,
+            "four datagrams were queued at once"
+        );
         // A frame sent while the receiver waits wakes it.
         let k = std::thread::spawn(move || {
             std::thread::sleep(Duration::from_millis(20));
@@ -439,7 +449,10 @@ mod tests {
             kernel
         });
         let ev = rx.recv_timeout(Duration::from_secs(5)).unwrap();
-        assert!(matches!(ev, Some(BusEvent::Frame(r)) if r.frame.id() == 0x7), "{ev:?}");
+        assert!(
+            matches!(ev, Some(BusEvent::Frame(r)) if r.frame.id() == 0x7),
+            "{ev:?}"
+        );
         drop(k.join());
         assert_eq!(rx.stats().received, 4);
     }

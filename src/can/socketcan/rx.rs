@@ -12,7 +12,9 @@ use tokio::io::Interest;
 
 use super::wire::{self, Decoded, RecvFailure};
 use super::{open_socket, sys, FdRef, Shared};
-use crate::can::bus::{error_events, BlockingRx, BusError, BusEvent, BusRx, BusState, BusStats, Counters};
+use crate::can::bus::{
+    error_events, BlockingRx, BusError, BusEvent, BusRx, BusState, BusStats, Counters,
+};
 use crate::can::frame::Received;
 
 /// Receiving half of a [`SocketCanBus`](super::SocketCanBus).
