@@ -358,6 +358,14 @@ pub trait BlockingRx {
     /// The next event, waiting at most `timeout` for it; `Ok(None)` when none came in time
     /// (`Duration::ZERO`: only what is queued now). `Err` as for [`BusRx::recv`].
     fn recv_timeout(&mut self, timeout: std::time::Duration) -> Result<Option<BusEvent>, BusError>;
+    /// The next event of what the last read brought, or else of what is queued now; a
+    /// receiver that reads in batches may answer `Ok(None)` without looking again when its
+    /// last read found the queue empty (an event that arrived since comes with the next
+    /// [`Self::recv_timeout`]). For draining what one wake-up brought. The default:
+    /// `recv_timeout(Duration::ZERO)`.
+    fn recv_queued(&mut self) -> Result<Option<BusEvent>, BusError> {
+        self.recv_timeout(std::time::Duration::ZERO)
+    }
     /// The most frames this receiver found queued at once since it was opened (frames read
     /// back to back before its queue was empty): how deep the queue between the transport and
     /// its reader got, in frames.

@@ -170,7 +170,7 @@ impl InlineRx<'_> {
             return None;
         }
         loop {
-            match self.rx.recv_timeout(Duration::ZERO) {
+            match self.rx.recv_queued() {
                 Ok(Some(ev)) => {
                     if let Some(r) = self.link.event(ev) {
                         return Some(self.stamped(r));

@@ -308,6 +308,8 @@ mod tests {
         let (ours, kernel) = UnixDatagram::pair().unwrap();
         ours.set_nonblocking(true).unwrap();
         let sock = Arc::new(CanFdSocket::from(OwnedFd::from(ours)));
+        // Kernel receive stamps on the pair too, as on CAN_RAW.
+        socketcan::SocketOptions::set_recv_timestamp(&*sock, true).unwrap();
         let shared = Arc::new(Shared {
             cfg: SocketCanConfig::new("pair0"),
             sock: RwLock::new(Some(sock.clone())),
@@ -425,6 +427,7 @@ mod tests {
                 .send(&kernel_bytes(0x100 + u32::from(i), 0, &[i], false))
                 .unwrap();
         }
+        kernel.send(&[0u8; 20]).unwrap(); // no frame size: skipped, counted
         kernel
             .send(&kernel_bytes(0x2000_0040, 0, &[0; 8], false)) // bus-off
             .unwrap();
@@ -439,9 +442,10 @@ mod tests {
         assert_eq!(ids, [0x100, 0x101, 0x102, 0xE, 0xB0FF]);
         assert_eq!(
             rx.queue_high_water(),
-            4,
-            "four datagrams were queued at once"
+            5,
+            "five datagrams were queued at once"
         );
+        assert_eq!(rx.stats().rx_malformed, 1);
         // A frame sent while the receiver waits wakes it.
         let k = std::thread::spawn(move || {
             std::thread::sleep(Duration::from_millis(20));
@@ -453,8 +457,16 @@ mod tests {
             matches!(ev, Some(BusEvent::Frame(r)) if r.frame.id() == 0x7),
             "{ev:?}"
         );
-        drop(k.join());
-        assert_eq!(rx.stats().received, 4);
+        let kernel = k.join().unwrap();
+        // The time is the kernel's receive stamp, not the read's: 50 ms older here.
+        kernel.send(&kernel_bytes(0x8, 0, &[], false)).unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+        let read_ns = rx::unix_ns(std::time::SystemTime::now());
+        let Some(BusEvent::Frame(r)) = rx.recv_timeout(Duration::ZERO).unwrap() else {
+            panic!("the frame sent 50 ms ago")
+        };
+        assert!(read_ns - r.t_ns >= 50_000_000, "{} ns", read_ns - r.t_ns);
+        assert_eq!(rx.stats().received, 5);
     }
 
     #[test]

@@ -41,9 +41,13 @@ pub struct SocketCanRx {
     high_water: u64,
     /// Blocking receive while down: when to look at the interface next.
     next_up_check: Option<Instant>,
+    /// Blocking receive: the last batch read came back short (the queue was empty then).
+    fresh_empty: bool,
+    /// Blocking receive: the buffers of one `recvmmsg`, allocated once.
+    batch: Box<sys::Batch>,
 }
 
-fn unix_ns(t: SystemTime) -> u64 {
+pub(super) fn unix_ns(t: SystemTime) -> u64 {
     t.duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos() as u64)
         .unwrap_or(0)
@@ -67,6 +71,8 @@ impl SocketCanRx {
             run: 0,
             high_water: 0,
             next_up_check: None,
+            fresh_empty: false,
+            batch: sys::Batch::new(),
         }
     }
 
@@ -134,10 +140,15 @@ impl SocketCanRx {
     }
 
     fn on_frame(&mut self, frame: CanAnyFrame, ts: CanTimestamps) {
-        let c = &self.shared.counters;
         // The kernel always sends SCM_TIMESTAMPNS once SO_TIMESTAMPNS is on; reading time is
         // only a fallback so that a frame is never lost for want of a stamp.
         let t_ns = unix_ns(ts.socket.unwrap_or_else(SystemTime::now));
+        self.on_frame_at(frame, t_ns);
+    }
+
+    /// Queues the events of one datagram received at `t_ns` (ns since the Unix epoch).
+    fn on_frame_at(&mut self, frame: CanAnyFrame, t_ns: u64) {
+        let c = &self.shared.counters;
         match wire::decode(frame) {
             Decoded::Frame(frame) => {
                 Counters::bump(&c.received);
@@ -244,11 +255,12 @@ impl BusRx for SocketCanRx {
     }
 }
 
-/// Waiting on the calling thread: `ppoll` on the socket up to the timeout, then non-blocking
-/// reads until it is empty. No runtime, no other thread: a frame costs the reader one
-/// wake-up. The reads after an empty read go straight to `ppoll` (the socket was just seen
-/// empty), so a steady stream costs one `ppoll` and one read per frame plus the read that
-/// finds the socket empty.
+/// Waiting on the calling thread: `ppoll` on the socket up to the timeout, then one
+/// non-blocking `recvmmsg` of everything queued (up to [`sys::BATCH`] datagrams). No runtime,
+/// no other thread: a wake-up costs the reader one `ppoll` and one read, and a batch shorter
+/// than [`sys::BATCH`] says the queue is empty, so the drain after a trigger frame needs no
+/// read that fails with `EAGAIN`. The high-water mark counts datagrams read back to back
+/// before a read came back short or empty.
 impl BlockingRx for SocketCanRx {
     fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<BusEvent>, BusError> {
         // No clock read for a zero timeout (the drain after each trigger frame).
@@ -287,6 +299,7 @@ impl BlockingRx for SocketCanRx {
             // Seen empty and time left: wait for it. No time left: one read says what is there.
             let wait = left();
             if self.drained && !wait.is_zero() {
+                self.fresh_empty = false;
                 match sys::wait_readable(&fd, wait) {
                     Ok(true) => self.drained = false,
                     Ok(false) => return Ok(None),
@@ -294,7 +307,8 @@ impl BlockingRx for SocketCanRx {
                     Err(e) => return Err(self.shared.io("ppoll", e)),
                 }
             }
-            match fd.read_frame_with_timestamps() {
+            self.fresh_empty = false;
+            match sys::recv_batch(&fd, &mut self.batch) {
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
                     self.drained = true;
                     self.run = 0;
@@ -302,15 +316,37 @@ impl BlockingRx for SocketCanRx {
                         return Ok(None);
                     }
                 }
-                res => {
-                    if res.is_ok() {
-                        self.run += 1;
-                        self.high_water = self.high_water.max(self.run);
+                Err(e) => self.took(Err(e))?,
+                Ok(n) => {
+                    for i in 0..n {
+                        match self.batch.frame(i) {
+                            Some(frame) => {
+                                let t_ns = self.batch.t_ns[i]
+                                    .unwrap_or_else(|| unix_ns(SystemTime::now()));
+                                self.on_frame_at(frame, t_ns);
+                            }
+                            None => Counters::bump(&self.shared.counters.rx_malformed),
+                        }
                     }
-                    self.took(res)?;
+                    self.run += n as u64;
+                    self.high_water = self.high_water.max(self.run);
+                    if n < sys::BATCH {
+                        self.drained = true;
+                        self.fresh_empty = true;
+                        self.run = 0;
+                    }
                 }
             }
         }
+    }
+
+    /// The rest of what the last read brought; no system call when that read came back
+    /// short (the queue was empty then), so the drain after a trigger frame costs none.
+    fn recv_queued(&mut self) -> Result<Option<BusEvent>, BusError> {
+        if self.pending.is_empty() && self.drained && std::mem::take(&mut self.fresh_empty) {
+            return Ok(None);
+        }
+        self.recv_timeout(Duration::ZERO)
     }
 
     fn queue_high_water(&self) -> u64 {

@@ -165,3 +165,115 @@ pub fn wait_readable(sock: &CanFdSocket, timeout: std::time::Duration) -> io::Re
         _ => Ok(true),
     }
 }
+
+/// Datagrams one [`recv_batch`] reads at most.
+pub const BATCH: usize = 8;
+
+/// Room for the `SCM_TIMESTAMPNS` control message (and any the kernel adds), aligned as
+/// `cmsghdr` needs.
+#[repr(C, align(8))]
+#[derive(Clone, Copy)]
+struct Ctrl([u8; 64]);
+
+/// What one [`recv_batch`] read: the raw frames, their byte counts (`CAN_MTU`, `CANFD_MTU`;
+/// anything else is no frame; 0 when the control messages were truncated) and their kernel
+/// receive times (`SO_TIMESTAMPNS`, ns since the Unix epoch, `None` if absent).
+pub struct Batch {
+    frames: [libc::canfd_frame; BATCH],
+    ctrl: [Ctrl; BATCH],
+    /// Bytes of each datagram.
+    pub len: [usize; BATCH],
+    /// Kernel receive time of each datagram.
+    pub t_ns: [Option<u64>; BATCH],
+}
+
+impl Batch {
+    /// An empty batch (allocate once, reuse).
+    pub fn new() -> Box<Self> {
+        Box::new(Batch {
+            // SAFETY: canfd_frame is plain old data; all zeroes is a valid value.
+            frames: unsafe { std::mem::zeroed() },
+            ctrl: [Ctrl([0; 64]); BATCH],
+            len: [0; BATCH],
+            t_ns: [None; BATCH],
+        })
+    }
+
+    /// Datagram `i` as the crate's frame, if it is one.
+    pub fn frame(&self, i: usize) -> Option<socketcan::CanAnyFrame> {
+        let f = &self.frames[i];
+        match self.len[i] {
+            libc::CANFD_MTU => Some((*f).into()),
+            libc::CAN_MTU => {
+                // SAFETY: can_frame is the first CAN_MTU bytes of canfd_frame (linux/can.h:
+                // same header, `len` in the same place, 8 data bytes), both plain old data.
+                let c: libc::can_frame = unsafe { std::ptr::read(f as *const _ as *const _) };
+                Some(c.into())
+            }
+            _ => None,
+        }
+    }
+}
+
+/// Reads every queued datagram, up to [`BATCH`], with one `recvmmsg(MSG_DONTWAIT)`: the
+/// frame-triggered loop takes what a wake-up brought in one system call, and a batch shorter
+/// than [`BATCH`] says the queue was empty (no read that fails with `EAGAIN` is needed).
+/// `WouldBlock` when nothing is queued.
+pub fn recv_batch(sock: &CanFdSocket, b: &mut Batch) -> io::Result<usize> {
+    // SAFETY: plain old data, zeroes are valid (null pointers, zero lengths) until set below.
+    let mut iov: [libc::iovec; BATCH] = unsafe { std::mem::zeroed() };
+    let mut msgs: [libc::mmsghdr; BATCH] = unsafe { std::mem::zeroed() };
+    for i in 0..BATCH {
+        iov[i] = libc::iovec {
+            iov_base: (&mut b.frames[i] as *mut libc::canfd_frame).cast(),
+            iov_len: size_of::<libc::canfd_frame>(),
+        };
+        let h = &mut msgs[i].msg_hdr;
+        h.msg_iov = &mut iov[i];
+        h.msg_iovlen = 1;
+        h.msg_control = b.ctrl[i].0.as_mut_ptr().cast();
+        h.msg_controllen = size_of::<Ctrl>() as _;
+    }
+    // SAFETY: BATCH valid headers, each pointing at live buffers of the given lengths (in `b`
+    // and `iov`, which outlive the call); no timeout pointer.
+    let n = unsafe {
+        libc::recvmmsg(
+            sock.as_raw_fd(),
+            msgs.as_mut_ptr(),
+            BATCH as libc::c_uint,
+            libc::MSG_DONTWAIT,
+            std::ptr::null_mut(),
+        )
+    };
+    if n < 0 {
+        return Err(io::Error::last_os_error());
+    }
+    let n = n as usize;
+    for i in 0..n {
+        let h = &msgs[i].msg_hdr;
+        b.t_ns[i] = None;
+        b.len[i] = if h.msg_flags & (libc::MSG_CTRUNC | libc::MSG_TRUNC) != 0 {
+            0
+        } else {
+            msgs[i].msg_len as usize
+        };
+        // SAFETY: the kernel filled `msg_controllen` bytes of this header's control buffer;
+        // the CMSG macros stay within it.
+        unsafe {
+            let mut c = libc::CMSG_FIRSTHDR(h);
+            while !c.is_null() {
+                let min = libc::CMSG_LEN(size_of::<libc::timespec>() as u32) as usize;
+                if (*c).cmsg_level == libc::SOL_SOCKET
+                    && (*c).cmsg_type == libc::SO_TIMESTAMPNS
+                    && (*c).cmsg_len as usize >= min
+                {
+                    let ts: libc::timespec =
+                        std::ptr::read_unaligned(libc::CMSG_DATA(c).cast::<libc::timespec>());
+                    b.t_ns[i] = Some(ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64);
+                }
+                c = libc::CMSG_NXTHDR(h, c);
+            }
+        }
+    }
+    Ok(n)
+}
