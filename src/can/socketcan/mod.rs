@@ -62,10 +62,19 @@
 //!
 //! So the count is read on demand and the custom `recvmsg` is gone.
 //!
+//! # Blocking receive (frame-triggered daemon)
+//!
+//! [`BlockingRx`](crate::can::BlockingRx) waits with `ppoll` and reads with one
+//! `recvmmsg(MSG_DONTWAIT)` of up to [`sys::BATCH`] datagrams, parsing `SO_TIMESTAMPNS` itself
+//! (the crate reads one frame per call): a wake-up then costs one read, and a short batch says
+//! the queue is empty. Measured in the icount VM it took the frame-to-command latency p50 from
+//! 25 to 24 us and the syscalls per trigger frame from 5 to 3 (BENCHMARKS.md).
+//!
 //! `unsafe` blocks in this module: 14 before the move to the crate (`sys.rs` 13: socket,
 //! setsockopt, bind, recvmsg and its control messages, send, if_nametoindex, ioctl; `rx.rs`
 //! 1), 2 after (the `AsyncFd` registration in `rx.rs`, whose contract is I/O safety of the
-//! shared descriptor; the `SIOCGIFFLAGS` ioctl in `sys.rs`). Counted with
+//! shared descriptor; the `SIOCGIFFLAGS` ioctl in `sys.rs`), 9 with the blocking receive
+//! (`ppoll`, `recvmmsg` and its buffers and control messages in `sys.rs`). Counted with
 //! `grep -o 'unsafe [{]' src/can/socketcan/*.rs`.
 
 mod rx;
