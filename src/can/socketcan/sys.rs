@@ -249,13 +249,13 @@ pub fn recv_batch(sock: &CanFdSocket, b: &mut Batch) -> io::Result<usize> {
         return Err(io::Error::last_os_error());
     }
     let n = n as usize;
-    for i in 0..n {
-        let h = &msgs[i].msg_hdr;
+    for (i, m) in msgs.iter().enumerate().take(n) {
+        let h = &m.msg_hdr;
         b.t_ns[i] = None;
         b.len[i] = if h.msg_flags & (libc::MSG_CTRUNC | libc::MSG_TRUNC) != 0 {
             0
         } else {
-            msgs[i].msg_len as usize
+            m.msg_len as usize
         };
         // SAFETY: the kernel filled `msg_controllen` bytes of this header's control buffer;
         // the CMSG macros stay within it.
