@@ -1,16 +1,17 @@
 #!/usr/bin/env bash
 # Frame-in to command-out latency of imcd (loop.trigger = "frame") on vcan0, in the icount VM.
 #
-#   bench/rxfix/latency.sh [--frames N] [--hz HZ] [--perf] [--record] [--strace] [--realtime]
+#   bench/rxfix/latency.sh [--frames N] [--hz HZ] [--perf] [--record] [--realtime]
 #
-# imcd-plant (linear mode, engaged at 1 s) sends WHEEL_SPEEDS and VEHICLE_DYNAMICS at HZ
+# imcd-plant (linear mode, an engage press every 2 s) sends WHEEL_SPEEDS and VEHICLE_DYNAMICS at HZ
 # (default 250); imcd runs frame-triggered on VEHICLE_DYNAMICS (the default speed source);
 # `candump -L vcan0` records kernel timestamps; every VEHICLE_DYNAMICS frame is paired with the
 # first ACTUATOR_CMD after it (before the next VEHICLE_DYNAMICS) and the percentiles of that
 # delay are printed. --perf records `perf stat` of imcd (context switches, syscalls) in the
-# guest, --record a `perf record -e cpu-clock` profile (its report is printed); --strace counts imcd's system calls (strace -c -f; strace slows it, so the latency
-# figures of that run mean nothing). Honours CARGO_TARGET_DIR (default ./target); needs
-# `cargo build --release --bins` first.
+# guest, --record a `perf record -e cpu-clock` profile (reported in the guest, whose kallsyms
+# name its kernel); both slow imcd, so the latency figures of such a run are not comparable.
+# --realtime boots the VM without icount. RXFIX_BIN_DIR=DIR runs the binaries in DIR instead of
+# CARGO_TARGET_DIR/release (default ./target/release; `cargo build --release --bins` first).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 tgt="${RXFIX_BIN_DIR:-${CARGO_TARGET_DIR:-$root/target}/release}"
@@ -20,7 +21,6 @@ while [ $# -gt 0 ]; do
     --frames) frames="$2"; shift 2 ;;
     --hz) hz="$2"; shift 2 ;;
     --perf) extra=perf; shift ;;
-    --strace) extra=strace; shift ;;
     --record) extra=record; shift ;;
     --realtime) mode=realtime; shift ;;
     *) echo "latency.sh: unknown argument $1" >&2; exit 2 ;;
@@ -60,7 +60,6 @@ sleep 1
 [ "$extra" = perf ] && { perf stat -e task-clock,context-switches,cpu-migrations,raw_syscalls:sys_enter,syscalls:sys_enter_recvmsg,syscalls:sys_enter_epoll_wait,syscalls:sys_enter_futex,syscalls:sys_enter_write,syscalls:sys_enter_ppoll,syscalls:sys_enter_clock_gettime,syscalls:sys_enter_clock_nanosleep \
   --per-thread -p \$imcd_pid -o "$out/perf.txt" -- sleep $dur & }
 [ "$extra" = record ] && { perf record -e cpu-clock -F 20000 -g -o "$out/perf.data" -p \$imcd_pid -- sleep $dur 2> "$out/record.log" & }
-[ "$extra" = strace ] && { timeout -s INT $dur strace -f -c -o "$out/strace.txt" -p \$imcd_pid & }
 "$tgt/imcd-plant" --scenario "$out/scenario.toml" --interface vcan0 --dbc "$root/dbc/imcd.dbc" 2> "$out/plant.log"
 kill -INT \$imcd_pid; wait \$imcd_pid; echo "imcd exit \$?" >> "$out/imcd.log"
 sleep 0.2; kill \$cd_pid; wait \$cd_pid 2>/dev/null
@@ -78,5 +77,5 @@ grep -h "loop timing" "$out/imcd.log" | tail -1 || true
 [ -f "$out/perf.txt" ] && cat "$out/perf.txt"
 [ -f "$out/perf.data" ] && perf report -i "$out/perf.data" --no-children --sort comm,dso,sym --stdio 2>/dev/null | grep -v "^$" | head -60
 [ -f "$out/report.txt" ] && grep -v "^#" "$out/report.txt" | grep -v "^$" | head -60
-[ -f "$out/strace.txt" ] && head -30 "$out/strace.txt"
 echo "files: $out"
+
