@@ -13,13 +13,12 @@
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use tokio::sync::mpsc;
-
 use super::bus::{
-    Bus, BusError, BusEvent, BusRx, BusState, BusStats, BusTx, Counters, DropReason, RxFilter,
-    SendOutcome,
+    BlockingRx, Bus, BusError, BusEvent, BusRx, BusState, BusStats, BusTx, Counters, DropReason,
+    RxFilter, SendOutcome,
 };
 use super::frame::{Frame, Received};
+use super::mem_queue::{self, Delivered, Empty, QueueRx, QueueTx};
 
 /// Where the in-memory bus takes its timestamps from.
 pub trait Clock: Send + Sync + 'static {
@@ -120,7 +119,7 @@ struct Slot {
     node: usize,
     filter: RxFilter,
     recv_own: bool,
-    queue: mpsc::Sender<BusEvent>,
+    queue: QueueTx,
     counters: Arc<Counters>,
 }
 
@@ -145,13 +144,13 @@ impl Medium {
 
 /// Queues `ev` for one slot; a full queue counts a receive drop. False if the node is gone.
 fn deliver(slot: &Slot, ev: BusEvent) -> bool {
-    match slot.queue.try_send(ev) {
-        Ok(()) => true,
-        Err(mpsc::error::TrySendError::Full(_)) => {
+    match slot.queue.deliver(ev) {
+        Delivered::Queued => true,
+        Delivered::Full => {
             Counters::bump(&slot.counters.rx_dropped);
             true
         }
-        Err(mpsc::error::TrySendError::Closed(_)) => false,
+        Delivered::Gone => false,
     }
 }
 
@@ -189,7 +188,7 @@ impl MemBus {
 
     /// Attaches a new node.
     pub fn node(&self, cfg: NodeConfig) -> MemNode {
-        let (queue, rx) = mpsc::channel(cfg.queue_len.max(1));
+        let (queue, rx) = mem_queue::queue(cfg.queue_len);
         let counters = Arc::new(Counters::default());
         let mut nodes = self.medium.lock();
         let node = nodes.next;
@@ -315,16 +314,17 @@ impl BusTx for MemTx {
     }
 }
 
-/// Receiving half of a [`MemNode`].
+/// Receiving half of a [`MemNode`]: awaited ([`BusRx`]) or waited for on the calling thread
+/// ([`BlockingRx`]).
 pub struct MemRx {
-    queue: mpsc::Receiver<BusEvent>,
+    queue: QueueRx,
     counters: Arc<Counters>,
 }
 
 impl MemRx {
     /// The next event if one is queued, without waiting (for tests driven step by step).
     pub fn try_recv(&mut self) -> Option<BusEvent> {
-        let ev = self.queue.try_recv().ok()?;
+        let ev = self.queue.try_pop().ok()?;
         self.count(&ev);
         Some(ev)
     }
@@ -340,13 +340,35 @@ impl MemRx {
 
 impl BusRx for MemRx {
     async fn recv(&mut self) -> Result<BusEvent, BusError> {
-        let ev = self.queue.recv().await.ok_or(BusError::Closed)?;
+        let ev = self.queue.pop().await.map_err(|_| BusError::Closed)?;
         self.count(&ev);
         Ok(ev)
     }
 
     fn stats(&self) -> BusStats {
         self.counters.snapshot()
+    }
+
+    fn blocking(&mut self) -> Option<&mut dyn BlockingRx> {
+        Some(self)
+    }
+}
+
+impl BlockingRx for MemRx {
+    fn recv_timeout(&mut self, timeout: std::time::Duration) -> Result<Option<BusEvent>, BusError> {
+        match self.queue.pop_timeout(timeout) {
+            Ok(ev) => {
+                self.count(&ev);
+                Ok(Some(ev))
+            }
+            Err(Empty::Timeout) => Ok(None),
+            Err(Empty::Closed) => Err(BusError::Closed),
+        }
+    }
+
+    /// The longest the queue got (exact: measured at each delivery).
+    fn queue_high_water(&self) -> u64 {
+        self.queue.high_water()
     }
 }
 
@@ -518,6 +540,47 @@ mod tests {
         let ev = rt.block_on(async { rx.recv().await.unwrap() });
         assert_eq!(frame_of(Some(ev)).frame.id(), 0x33);
         assert_eq!(t.join().unwrap(), SendOutcome::Sent);
+    }
+
+    #[test]
+    fn blocking_receive_times_out_wakes_on_a_send_and_reports_its_high_water() {
+        use std::time::{Duration, Instant};
+        let bus = MemBus::new();
+        let (tx, _rx_a) = bus.node(NodeConfig::default()).split();
+        let (_tx_b, mut rx) = bus.node(NodeConfig::default()).split();
+        let t = Instant::now();
+        assert_eq!(rx.recv_timeout(Duration::from_millis(30)).unwrap(), None);
+        assert!(t.elapsed() >= Duration::from_millis(30));
+        for i in 0..3 {
+            tx.try_send(&f(0x40, &[i])).unwrap();
+        }
+        assert_eq!(rx.queue_high_water(), 3);
+        for i in 0..3 {
+            let ev = rx.recv_timeout(Duration::ZERO).unwrap();
+            assert_eq!(frame_of(ev).frame.data(), &[i]);
+        }
+        assert_eq!(rx.recv_timeout(Duration::ZERO).unwrap(), None);
+        let t = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(20));
+            tx.try_send(&f(0x33, &[3])).unwrap()
+        });
+        let ev = rx.recv_timeout(Duration::from_secs(5)).unwrap();
+        assert_eq!(frame_of(ev).frame.id(), 0x33);
+        t.join().unwrap();
+        drop(bus);
+        assert_eq!(rx.stats().received, 4);
+    }
+
+    #[test]
+    fn blocking_receive_says_closed_once_the_bus_is_gone() {
+        let bus = MemBus::new();
+        let (_tx, mut rx) = bus.node(NodeConfig::default()).split();
+        drop(_tx);
+        drop(bus);
+        assert!(matches!(
+            rx.recv_timeout(std::time::Duration::from_secs(1)),
+            Err(BusError::Closed)
+        ));
     }
 
     #[test]

@@ -7,7 +7,8 @@
 //!   deadline whatever else arrives: the staleness window after a frame-triggered tick, one
 //!   period after a deadline tick (so a lost trigger frame still gets a tick per period, the
 //!   stale-input fault and the envelope's release in periods). Trigger frames queued behind
-//!   a slow tick are overruns, as skipped deadlines are in timer mode.
+//!   a slow tick are overruns, as skipped deadlines are in timer mode. Over a receiver that
+//!   can wait on this thread the loop receives itself ([`FrameSource`]).
 //!
 //! Either way the thread also ends on SIGTERM/SIGINT ([`super::shutdown::requested`]), on the
 //! stop flag, when the receive thread has died, or by the deadline-miss policy; then, or after
@@ -16,7 +17,6 @@
 use std::ops::ControlFlow;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -26,6 +26,7 @@ use crate::safety::BusHealth;
 use super::clock;
 use super::config::{Config, DeadlineMissPolicy, Trigger};
 use super::control_loop::{ControlLoop, LoopHealth};
+use super::frame_source::{FrameSource, Wait};
 use super::health::{LoopHealth as SharedHealth, OverrunWindow};
 use super::logging::{self, RateLimited};
 use super::rx_task::RxShared;
@@ -102,6 +103,10 @@ pub(crate) struct LoopEnd {
     pub why: EndReason,
     pub stats: LoopStats,
     pub safe: SafeSend,
+    /// The receive queue's high-water mark, frames.
+    pub rx_queue_hw: u64,
+    /// Frames the transport dropped before they were read (kernel: `SO_MEMINFO`).
+    pub rx_dropped: u64,
 }
 
 /// Runs the loop on the calling thread until it has to end, then sends the safe command:
@@ -109,7 +114,7 @@ pub(crate) struct LoopEnd {
 pub(crate) fn run<T: BusTx>(
     lp: &mut ControlLoop,
     tx: &T,
-    frames: &Receiver<Received>,
+    frames: &mut FrameSource<'_>,
     opts: &LoopOptions,
     stop: &AtomicBool,
     health: Arc<SharedHealth>,
@@ -123,8 +128,8 @@ pub(crate) fn run<T: BusTx>(
     let mut stats = Box::<LoopStats>::default();
     let mut state = LoopState::new(opts, health, rx);
     let run = catch_unwind(AssertUnwindSafe(|| match opts.trigger {
-        Trigger::Timer => timer_triggered(lp, tx, frames, &mut state, stop, &mut stats),
-        Trigger::Frame => frame_triggered(lp, tx, frames, &mut state, stop, &mut stats),
+        Trigger::Timer => timer_triggered(lp, tx, &mut *frames, &mut state, stop, &mut stats),
+        Trigger::Frame => frame_triggered(lp, tx, &mut *frames, &mut state, stop, &mut stats),
     }));
     let why = match run {
         Ok(why) => why,
@@ -137,7 +142,7 @@ pub(crate) fn run<T: BusTx>(
     if !matches!(why, EndReason::Panicked(_)) {
         let ramp = catch_unwind(AssertUnwindSafe(|| {
             safe_stop::release(lp, opts.period_ns, opts.release_ticks, |lp, now_ns| {
-                state.drain(frames, lp);
+                state.drain(&mut *frames, lp);
                 state.tick(lp, tx, now_ns, stats.overruns, 0, &stats);
             })
         }));
@@ -150,6 +155,8 @@ pub(crate) fn run<T: BusTx>(
         why,
         stats: *stats,
         safe,
+        rx_queue_hw: frames.queue_high_water(),
+        rx_dropped: tx.stats().rx_dropped,
     }
 }
 
@@ -163,7 +170,7 @@ fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
 fn timer_triggered<T: BusTx>(
     lp: &mut ControlLoop,
     tx: &T,
-    frames: &Receiver<Received>,
+    frames: &mut FrameSource<'_>,
     state: &mut LoopState,
     stop: &AtomicBool,
     stats: &mut LoopStats,
@@ -175,7 +182,7 @@ fn timer_triggered<T: BusTx>(
             why = w;
             return ControlFlow::Break(());
         }
-        state.drain(frames, lp);
+        state.drain(&mut *frames, lp);
         state.tick(
             lp,
             tx,
@@ -198,7 +205,7 @@ fn timer_triggered<T: BusTx>(
 fn frame_triggered<T: BusTx>(
     lp: &mut ControlLoop,
     tx: &T,
-    frames: &Receiver<Received>,
+    frames: &mut FrameSource<'_>,
     state: &mut LoopState,
     stop: &AtomicBool,
     stats: &mut LoopStats,
@@ -219,20 +226,16 @@ fn frame_triggered<T: BusTx>(
         // Every frame is taken on the way; only a trigger frame ends the wait early.
         let mut trigger_t = None;
         loop {
-            let now = clock::now_ns();
-            if now >= deadline {
-                break;
-            }
-            match frames.recv_timeout(Duration::from_nanos(deadline - now)) {
-                Ok(r) => {
+            match frames.wait_until(deadline) {
+                Wait::Frame(r) => {
                     if state.take(lp, &r) {
                         trigger_t = Some(r.t_ns);
                         break;
                     }
                 }
-                Err(RecvTimeoutError::Timeout) => break,
+                Wait::Deadline => break,
                 // The receive thread is gone; end_requested says so at the next tick.
-                Err(RecvTimeoutError::Disconnected) => {
+                Wait::Closed => {
                     clock::sleep_until_ns(deadline);
                     break;
                 }
@@ -240,7 +243,7 @@ fn frame_triggered<T: BusTx>(
         }
         // Trigger frames queued behind this one did not get a tick of their own: overruns.
         let mut missed = 0;
-        while let Ok(r) = frames.try_recv() {
+        while let Some(r) = frames.try_take() {
             if state.take(lp, &r) {
                 missed += 1;
                 trigger_t = Some(r.t_ns);
@@ -256,6 +259,7 @@ fn frame_triggered<T: BusTx>(
         };
         stats.overruns += skipped;
         stats.lateness.record(lateness_ns);
+        state.queue_hw = frames.queue_high_water();
         state.tick(lp, tx, wake, stats.overruns, lateness_ns, stats);
         let end = clock::now_ns();
         stats.compute.record(end.saturating_sub(wake));
@@ -285,6 +289,8 @@ struct LoopState {
     /// Consecutive ticks whose every frame was dropped.
     unsent_ticks: u32,
     send_fail_periods: u32,
+    /// The receive queue's high-water mark, frames ([`FrameSource::queue_high_water`]).
+    queue_hw: u64,
 }
 
 impl LoopState {
@@ -304,6 +310,7 @@ impl LoopState {
             send_drops: 0,
             unsent_ticks: 0,
             send_fail_periods: opts.send_fail_periods.max(1),
+            queue_hw: 0,
         }
     }
 
@@ -324,13 +331,14 @@ impl LoopState {
     /// Takes one frame; true when it is the one the frame-triggered loop steps on.
     fn take(&mut self, lp: &mut ControlLoop, r: &Received) -> bool {
         let role = lp.on_frame(r);
-        lp.inputs().is_trigger(role)
+        lp.inputs().steps_loop(role)
     }
 
-    fn drain(&mut self, frames: &Receiver<Received>, lp: &mut ControlLoop) {
-        while let Ok(r) = frames.try_recv() {
+    fn drain(&mut self, frames: &mut FrameSource<'_>, lp: &mut ControlLoop) {
+        while let Some(r) = frames.try_take() {
             lp.on_frame(&r);
         }
+        self.queue_hw = frames.queue_high_water();
     }
 
     fn send_ok(&self) -> bool {
@@ -396,7 +404,9 @@ impl LoopState {
             tracing::warn!(cause = %r, "engage request refused: STRUCTURE_REFUSED");
         }
         if self.window.healthy() {
-            self.health.mark_healthy(clock::now_ns());
+            // The tick's own time (its wake-up or deadline): no extra clock read, and never
+            // later than the truth, which is the watchdog's safe side.
+            self.health.mark_healthy(now_ns);
         } else if self.policy == DeadlineMissPolicy::Exit {
             self.failed = Some(self.window.overruns_in_window());
         }
@@ -414,6 +424,7 @@ impl LoopState {
                 compute_p99_us = c.p99_ns / 1000,
                 rx_channel_drops = self.rx.drops.load(Ordering::Relaxed),
                 rx_errors = self.rx.errors.load(Ordering::Relaxed),
+                rx_queue_hw = self.queue_hw,
                 // The kernel's receive-queue drops (SO_MEMINFO), read once per report.
                 rx_kernel_drops = tx.stats().rx_dropped,
                 send_drops = self.send_drops,

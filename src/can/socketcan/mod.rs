@@ -62,10 +62,19 @@
 //!
 //! So the count is read on demand and the custom `recvmsg` is gone.
 //!
+//! # Blocking receive (frame-triggered daemon)
+//!
+//! [`BlockingRx`](crate::can::BlockingRx) waits with `ppoll` and reads with one
+//! `recvmmsg(MSG_DONTWAIT)` of up to [`sys::BATCH`] datagrams, parsing `SO_TIMESTAMPNS` itself
+//! (the crate reads one frame per call): a wake-up then costs one read, and a short batch says
+//! the queue is empty. Measured in the icount VM it took the frame-to-command latency p50 from
+//! 25 to 24 us and the syscalls per trigger frame from 5 to 3 (BENCHMARKS.md).
+//!
 //! `unsafe` blocks in this module: 14 before the move to the crate (`sys.rs` 13: socket,
 //! setsockopt, bind, recvmsg and its control messages, send, if_nametoindex, ioctl; `rx.rs`
 //! 1), 2 after (the `AsyncFd` registration in `rx.rs`, whose contract is I/O safety of the
-//! shared descriptor; the `SIOCGIFFLAGS` ioctl in `sys.rs`). Counted with
+//! shared descriptor; the `SIOCGIFFLAGS` ioctl in `sys.rs`), 9 with the blocking receive
+//! (`ppoll`, `recvmmsg` and its buffers and control messages in `sys.rs`). Counted with
 //! `grep -o 'unsafe [{]' src/can/socketcan/*.rs`.
 
 mod rx;
@@ -308,6 +317,8 @@ mod tests {
         let (ours, kernel) = UnixDatagram::pair().unwrap();
         ours.set_nonblocking(true).unwrap();
         let sock = Arc::new(CanFdSocket::from(OwnedFd::from(ours)));
+        // Kernel receive stamps on the pair too, as on CAN_RAW.
+        socketcan::SocketOptions::set_recv_timestamp(&*sock, true).unwrap();
         let shared = Arc::new(Shared {
             cfg: SocketCanConfig::new("pair0"),
             sock: RwLock::new(Some(sock.clone())),
@@ -407,6 +418,64 @@ mod tests {
             "{s:?}"
         );
         assert_eq!(rx.state(), BusState::BusOff);
+    }
+
+    #[test]
+    fn blocking_receive_reads_what_is_queued_then_waits_up_to_the_timeout() {
+        use crate::can::bus::BlockingRx;
+        let (_tx, mut rx, kernel) = node_on_a_pair();
+        let t = std::time::Instant::now();
+        assert_eq!(rx.recv_timeout(Duration::from_millis(30)).unwrap(), None);
+        assert!(
+            t.elapsed() >= Duration::from_millis(30),
+            "{:?}",
+            t.elapsed()
+        );
+        for i in 0..3u8 {
+            kernel
+                .send(&kernel_bytes(0x100 + u32::from(i), 0, &[i], false))
+                .unwrap();
+        }
+        kernel.send(&[0u8; 20]).unwrap(); // no frame size: skipped, counted
+        kernel
+            .send(&kernel_bytes(0x2000_0040, 0, &[0; 8], false)) // bus-off
+            .unwrap();
+        let mut ids = Vec::new();
+        while let Some(ev) = rx.recv_timeout(Duration::ZERO).unwrap() {
+            ids.push(match ev {
+                BusEvent::Frame(r) => r.frame.id(),
+                BusEvent::State(BusState::BusOff) => 0xB0FF,
+                _ => 0xE,
+            });
+        }
+        assert_eq!(ids, [0x100, 0x101, 0x102, 0xE, 0xB0FF]);
+        assert_eq!(
+            rx.queue_high_water(),
+            5,
+            "five datagrams were queued at once"
+        );
+        assert_eq!(rx.stats().rx_malformed, 1);
+        // A frame sent while the receiver waits wakes it.
+        let k = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(20));
+            kernel.send(&kernel_bytes(0x7, 0, &[], false)).unwrap();
+            kernel
+        });
+        let ev = rx.recv_timeout(Duration::from_secs(5)).unwrap();
+        assert!(
+            matches!(ev, Some(BusEvent::Frame(r)) if r.frame.id() == 0x7),
+            "{ev:?}"
+        );
+        let kernel = k.join().unwrap();
+        // The time is the kernel's receive stamp, not the read's: 50 ms older here.
+        kernel.send(&kernel_bytes(0x8, 0, &[], false)).unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+        let read_ns = rx::unix_ns(std::time::SystemTime::now());
+        let Some(BusEvent::Frame(r)) = rx.recv_timeout(Duration::ZERO).unwrap() else {
+            panic!("the frame sent 50 ms ago")
+        };
+        assert!(read_ns - r.t_ns >= 50_000_000, "{} ns", read_ns - r.t_ns);
+        assert_eq!(rx.stats().received, 5);
     }
 
     #[test]

@@ -3,7 +3,7 @@
 use std::collections::VecDeque;
 use std::io;
 use std::sync::Arc;
-use std::time::SystemTime;
+use std::time::{Duration, Instant, SystemTime};
 
 use socketcan::{CanAnyFrame, CanFdSocket, CanTimestamps, Socket as _};
 
@@ -12,7 +12,9 @@ use tokio::io::Interest;
 
 use super::wire::{self, Decoded, RecvFailure};
 use super::{open_socket, sys, FdRef, Shared};
-use crate::can::bus::{error_events, BusError, BusEvent, BusRx, BusState, BusStats, Counters};
+use crate::can::bus::{
+    error_events, BlockingRx, BusError, BusEvent, BusRx, BusState, BusStats, Counters,
+};
 use crate::can::frame::Received;
 
 /// Receiving half of a [`SocketCanBus`](super::SocketCanBus).
@@ -31,9 +33,21 @@ pub struct SocketCanRx {
     state: BusState,
     /// Events decoded but not yet returned (an error frame can mean several).
     pending: VecDeque<BusEvent>,
+    /// Blocking receive: the last read found the socket empty (wait before reading again).
+    drained: bool,
+    /// Blocking receive: frames read since the socket was last seen empty.
+    run: u64,
+    /// Blocking receive: the longest such run (the receive queue's high-water, in frames).
+    high_water: u64,
+    /// Blocking receive while down: when to look at the interface next.
+    next_up_check: Option<Instant>,
+    /// Blocking receive: the last batch read came back short (the queue was empty then).
+    fresh_empty: bool,
+    /// Blocking receive: the buffers of one `recvmmsg`, allocated once.
+    batch: Box<sys::Batch>,
 }
 
-fn unix_ns(t: SystemTime) -> u64 {
+pub(super) fn unix_ns(t: SystemTime) -> u64 {
     t.duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos() as u64)
         .unwrap_or(0)
@@ -53,6 +67,12 @@ impl SocketCanRx {
             down: !up,
             state: if up { BusState::Active } else { BusState::Down },
             pending,
+            drained: false,
+            run: 0,
+            high_water: 0,
+            next_up_check: None,
+            fresh_empty: false,
+            batch: sys::Batch::new(),
         }
     }
 
@@ -91,6 +111,11 @@ impl SocketCanRx {
                 Err(_would_block) => continue,
             }
         };
+        self.took(res)
+    }
+
+    /// Queues the events of one read's result (a frame, an error frame, down or gone).
+    fn took(&mut self, res: io::Result<(CanAnyFrame, CanTimestamps)>) -> Result<(), BusError> {
         match res {
             Ok((frame, ts)) => self.on_frame(frame, ts),
             // A datagram that is no frame (wrong size) or whose control messages did not fit:
@@ -115,10 +140,15 @@ impl SocketCanRx {
     }
 
     fn on_frame(&mut self, frame: CanAnyFrame, ts: CanTimestamps) {
-        let c = &self.shared.counters;
         // The kernel always sends SCM_TIMESTAMPNS once SO_TIMESTAMPNS is on; reading time is
         // only a fallback so that a frame is never lost for want of a stamp.
         let t_ns = unix_ns(ts.socket.unwrap_or_else(SystemTime::now));
+        self.on_frame_at(frame, t_ns);
+    }
+
+    /// Queues the events of one datagram received at `t_ns` (ns since the Unix epoch).
+    fn on_frame_at(&mut self, frame: CanAnyFrame, t_ns: u64) {
+        let c = &self.shared.counters;
         match wire::decode(frame) {
             Decoded::Frame(frame) => {
                 Counters::bump(&c.received);
@@ -153,44 +183,52 @@ impl SocketCanRx {
     /// Polls until the interface is up again (reopening it if it was re-created), then queues
     /// `State(Active)`.
     async fn wait_up(&mut self) -> Result<(), BusError> {
-        let iface = self.shared.cfg.iface.clone();
-        loop {
-            match (sys::ifindex(&iface), self.fd.is_some()) {
-                (None, true) => self.go_down(true),
-                (Some(idx), true) if idx != self.ifindex => self.go_down(true),
-                _ => {}
-            }
-            if self.fd.is_none() {
-                match open_socket(&self.shared.cfg) {
-                    Ok((fd, idx)) => {
-                        let fd = Arc::new(fd);
-                        *self.shared.sock_mut() = Some(fd.clone());
-                        self.fd = Some(fd);
-                        self.ifindex = idx;
-                        tracing::info!(%iface, "CAN interface re-created: socket reopened");
-                    }
-                    Err(BusError::NoSuchInterface { .. }) => {}
-                    Err(e) => tracing::debug!(%iface, "reopen failed: {e}"),
-                }
-            }
-            if let Some(fd) = &self.fd {
-                match sys::iface_up(fd, &iface) {
-                    Ok(true) => {
-                        self.down = false;
-                        self.state = BusState::Active;
-                        Counters::bump(&self.shared.counters.down_events);
-                        self.pending.push_back(BusEvent::State(BusState::Active));
-                        tracing::info!(%iface, "CAN interface up again");
-                        return Ok(());
-                    }
-                    Ok(false) => {}
-                    // Vanished between the index check and the ioctl: next round reopens.
-                    Err(e) if e.raw_os_error() == Some(libc::ENODEV) => {}
-                    Err(e) => return Err(self.shared.io("ioctl(SIOCGIFFLAGS)", e)),
-                }
-            }
+        while !self.check_up()? {
             tokio::time::sleep(self.shared.cfg.down_poll).await;
         }
+        Ok(())
+    }
+
+    /// One look at a down interface: reopens the socket if the interface was re-created;
+    /// once it is up, queues `State(Active)` and returns true.
+    fn check_up(&mut self) -> Result<bool, BusError> {
+        let iface = self.shared.cfg.iface.clone();
+        match (sys::ifindex(&iface), self.fd.is_some()) {
+            (None, true) => self.go_down(true),
+            (Some(idx), true) if idx != self.ifindex => self.go_down(true),
+            _ => {}
+        }
+        if self.fd.is_none() {
+            match open_socket(&self.shared.cfg) {
+                Ok((fd, idx)) => {
+                    let fd = Arc::new(fd);
+                    *self.shared.sock_mut() = Some(fd.clone());
+                    self.fd = Some(fd);
+                    self.ifindex = idx;
+                    tracing::info!(%iface, "CAN interface re-created: socket reopened");
+                }
+                Err(BusError::NoSuchInterface { .. }) => {}
+                Err(e) => tracing::debug!(%iface, "reopen failed: {e}"),
+            }
+        }
+        if let Some(fd) = &self.fd {
+            match sys::iface_up(fd, &iface) {
+                Ok(true) => {
+                    self.down = false;
+                    self.state = BusState::Active;
+                    self.next_up_check = None;
+                    Counters::bump(&self.shared.counters.down_events);
+                    self.pending.push_back(BusEvent::State(BusState::Active));
+                    tracing::info!(%iface, "CAN interface up again");
+                    return Ok(true);
+                }
+                Ok(false) => {}
+                // Vanished between the index check and the ioctl: next round reopens.
+                Err(e) if e.raw_os_error() == Some(libc::ENODEV) => {}
+                Err(e) => return Err(self.shared.io("ioctl(SIOCGIFFLAGS)", e)),
+            }
+        }
+        Ok(false)
     }
 }
 
@@ -210,5 +248,108 @@ impl BusRx for SocketCanRx {
 
     fn stats(&self) -> BusStats {
         self.shared.stats()
+    }
+
+    fn blocking(&mut self) -> Option<&mut dyn BlockingRx> {
+        Some(self)
+    }
+}
+
+/// Waiting on the calling thread: `ppoll` on the socket up to the timeout, then one
+/// non-blocking `recvmmsg` of everything queued (up to [`sys::BATCH`] datagrams). No runtime,
+/// no other thread: a wake-up costs the reader one `ppoll` and one read, and a batch shorter
+/// than [`sys::BATCH`] says the queue is empty, so the drain after a trigger frame needs no
+/// read that fails with `EAGAIN`. The high-water mark counts datagrams read back to back
+/// before a read came back short or empty.
+impl BlockingRx for SocketCanRx {
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<BusEvent>, BusError> {
+        // No clock read for a zero timeout (the drain after each trigger frame).
+        let end = (!timeout.is_zero()).then(|| Instant::now().checked_add(timeout));
+        loop {
+            if let Some(ev) = self.pending.pop_front() {
+                return Ok(Some(ev));
+            }
+            let left = || match end {
+                None => Duration::ZERO,
+                Some(None) => Duration::MAX,
+                Some(Some(e)) => e.saturating_duration_since(Instant::now()),
+            };
+            if self.down {
+                let now = Instant::now();
+                let next = match self.next_up_check {
+                    Some(t) if now < t => t,
+                    _ => {
+                        if self.check_up()? {
+                            continue;
+                        }
+                        *self.next_up_check.insert(now + self.shared.cfg.down_poll)
+                    }
+                };
+                let wait = left();
+                if wait.is_zero() {
+                    return Ok(None);
+                }
+                std::thread::sleep(wait.min(next.saturating_duration_since(now)));
+                continue;
+            }
+            let Some(fd) = self.fd.clone() else {
+                self.go_down(true);
+                continue;
+            };
+            // Seen empty and time left: wait for it. No time left: one read says what is there.
+            let wait = left();
+            if self.drained && !wait.is_zero() {
+                self.fresh_empty = false;
+                match sys::wait_readable(&fd, wait) {
+                    Ok(true) => self.drained = false,
+                    Ok(false) => return Ok(None),
+                    Err(e) if e.raw_os_error() == Some(libc::EINTR) => continue,
+                    Err(e) => return Err(self.shared.io("ppoll", e)),
+                }
+            }
+            self.fresh_empty = false;
+            match sys::recv_batch(&fd, &mut self.batch) {
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
+                    self.drained = true;
+                    self.run = 0;
+                    if left().is_zero() {
+                        return Ok(None);
+                    }
+                }
+                Err(e) => self.took(Err(e))?,
+                Ok(n) => {
+                    for i in 0..n {
+                        match self.batch.frame(i) {
+                            Some(frame) => {
+                                let t_ns = self.batch.t_ns[i]
+                                    .unwrap_or_else(|| unix_ns(SystemTime::now()));
+                                self.on_frame_at(frame, t_ns);
+                            }
+                            None => Counters::bump(&self.shared.counters.rx_malformed),
+                        }
+                    }
+                    self.run += n as u64;
+                    self.high_water = self.high_water.max(self.run);
+                    if n < sys::BATCH {
+                        self.drained = true;
+                        self.fresh_empty = true;
+                        self.run = 0;
+                    }
+                }
+            }
+        }
+    }
+
+    /// The rest of what the last read brought; no system call when that read came back
+    /// short (the queue was empty then), so the drain after a trigger frame costs none.
+    fn recv_queued(&mut self) -> Result<Option<BusEvent>, BusError> {
+        if self.pending.is_empty() && self.drained && std::mem::take(&mut self.fresh_empty) {
+            return Ok(None);
+        }
+        self.recv_timeout(Duration::ZERO)
+    }
+
+    fn queue_high_water(&self) -> u64 {
+        self.high_water
     }
 }
