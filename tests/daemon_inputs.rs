@@ -475,7 +475,7 @@ fn only_an_intact_speed_source_frame_steps_the_frame_triggered_loop() {
     assert!(inputs.steps_loop(role));
     // A repeated counter (a duplicate) and a skipped one are not new measurements either.
     let dup = s.dynamics(V_MPS, false);
-    inputs.on_frame(&rx(dup.clone(), t(k + 3)));
+    inputs.on_frame(&rx(dup, t(k + 3)));
     let role = inputs.on_frame(&rx(dup, t(k + 3) + MS));
     assert!(
         !inputs.steps_loop(role),

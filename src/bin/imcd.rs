@@ -42,6 +42,7 @@ struct Cli {
 mod docs;
 
 fn main() -> ExitCode {
+    imcd::daemon::rt::small_default_thread_stacks();
     if let Err(e) = imcd::daemon::shutdown::install() {
         eprintln!("imcd: cannot install the SIGTERM handler: {e}");
         return ExitCode::from(exit::FAILURE);

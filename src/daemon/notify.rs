@@ -204,6 +204,7 @@ impl Watchdog {
     /// Polls on its own thread every interval until `stop` is set.
     pub fn spawn(mut self, stop: Arc<AtomicBool>) -> io::Result<JoinHandle<()>> {
         std::thread::Builder::new()
+            .stack_size(super::rt::THREAD_STACK_BYTES)
             .name("imcd-watchdog".into())
             .spawn(move || {
                 // Short sleeps so a stop request is seen quickly even with a long interval.

@@ -103,6 +103,22 @@ fn memlock_limit() -> Option<u64> {
     Some(lim.rlim_cur)
 }
 
+/// Stack of each thread the daemon starts (loop, receive, watchdog, ticker), bytes. With
+/// mlockall every page of a thread's stack is resident from the start, so std's default of
+/// 2 MiB a thread cost 2 MiB of RSS each; what these threads put on their stacks (a tick, a
+/// receive, a log call) is a few KiB, and the debug builds of the test suites, whose frames
+/// are several times larger, run inside this size too.
+pub const THREAD_STACK_BYTES: usize = 256 * 1024;
+
+/// Makes [`THREAD_STACK_BYTES`] the stack of the threads started without an explicit size
+/// (tracing-appender's log writer), unless `RUST_MIN_STACK` is already set. Call it first in
+/// `main`, while the process has one thread: std reads the variable at the first spawn.
+pub fn small_default_thread_stacks() {
+    if std::env::var_os("RUST_MIN_STACK").is_none() {
+        std::env::set_var("RUST_MIN_STACK", THREAD_STACK_BYTES.to_string());
+    }
+}
+
 /// Locks all current and future memory of the process, so no tick waits on a page fault.
 pub fn lock_memory() -> Result<(), RtError> {
     let limit = memlock_limit();

@@ -225,6 +225,7 @@ pub fn run_on<B: Bus>(
     }
     let (handle, rx_thread) = if inline {
         let handle = std::thread::Builder::new()
+            .stack_size(super::rt::THREAD_STACK_BYTES)
             .name("imcd-loop".into())
             .spawn(move || {
                 let Some(brx) = rx.blocking() else {
@@ -239,6 +240,7 @@ pub fn run_on<B: Bus>(
         let rx_thread = rx_task::spawn(rx, frame_tx, stop.clone(), shared.clone(), stamp)
             .map_err(|e| RunError::Thread("receive", e))?;
         let handle = std::thread::Builder::new()
+            .stack_size(super::rt::THREAD_STACK_BYTES)
             .name("imcd-loop".into())
             .spawn(move || {
                 let mut frames = FrameSource::channel(&frame_rx);

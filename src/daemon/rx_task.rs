@@ -129,6 +129,7 @@ pub(crate) fn spawn<R: BusRx>(
     stamp: fn(u64) -> u64,
 ) -> std::io::Result<std::thread::JoinHandle<()>> {
     std::thread::Builder::new()
+        .stack_size(super::rt::THREAD_STACK_BYTES)
         .name("imcd-rx".into())
         .spawn(move || {
             let _alive = AliveGuard(shared.clone());

@@ -155,6 +155,7 @@ where
     F: FnMut(TickInfo<'_>) -> ControlFlow<()> + Send + 'static,
 {
     std::thread::Builder::new()
+        .stack_size(super::rt::THREAD_STACK_BYTES)
         .name(name.to_owned())
         .spawn(move || {
             if let Some(priority) = fifo_priority {

@@ -365,7 +365,7 @@ fn judge(
     if design.noise_amplification.is_nan()
         || design.noise_amplification > c.max_noise_amplification
         || c.max_noise_gain
-            .is_some_and(|g| !(design.noise_gain_peak <= g))
+            .is_some_and(|g| design.noise_gain_peak.is_nan() || design.noise_gain_peak > g)
     {
         return Ok((Verdict::TooNoisy, None));
     }

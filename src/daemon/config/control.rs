@@ -65,9 +65,9 @@ fn preset_word<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Preset>,
     word.parse().map(Some).map_err(serde::de::Error::custom)
 }
 
-/// The word the effective config prints for a Q_D order left to the design (numerator degree
-/// + 2), so that a preset whose order is fixed cannot fill it in when the printed config is
-/// loaded again.
+/// The word the effective config prints for a Q_D order left to the design (the numerator
+/// degree plus 2), so that a preset whose order is fixed cannot fill it in when the printed
+/// config is loaded again.
 pub(super) const QD_ORDER_AUTO: &str = "auto";
 
 /// `qd_order`: a whole number, or `"auto"`.
