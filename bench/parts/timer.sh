@@ -159,7 +159,7 @@ env = {
     "percentiles": "nearest rank ceil(q n); imcd's are its histogram's bucket upper edges (at most 12.5 % above the true value, "
                    "and the VM log line truncates to whole us), the floor's exact; *_bucket values of the floor in floor_bucketed",
     "host_config": "systemd/imcd.toml as shipped (mlockall = true, stale_periods 5; at 1 kHz 20/200 periods, the DBC check's minimum)",
-    "vm_config": "scripts/demo-bus overrides: stale after 300 ms, overrun_limit 50, mlockall = false; loop_report_period_s = 1, log json",
+    "vm_config": "scripts/demo-bus overrides but mlockall as shipped (on): stale after 300 ms, overrun_limit 50; loop_report_period_s = 1, log json",
     "load": "VM phase under load: cangen -g 0 -i of foreign ID 0x5A5 and of each consumed ID (0x110, 0x200, 0x210, random payload: "
             "wrong CRC) all at once, plus a busy loop at nice 19 in the VM, started once imcd sent its first command and the "
             "emulator was started; nothing extra on the host (2 cores shared by other work: the other helpers' VMs load it anyway)",
@@ -231,7 +231,7 @@ for name, tag, rate_name, group, ogoal, pgoal in [
         w = proc["window_s"]
         fig("timer.vm.100hz.imcd.cpu", g, f"imcd CPU time (over {w:.0f} s)",
             round(proc["imcd_ticks"] / proc["clk_tck"] / w * 100, 3), "% of a core")
-        fig("timer.vm.100hz.imcd.rss", g, "imcd peak RSS (VmHWM), mlockall off (the VM config)",
+        fig("timer.vm.100hz.imcd.rss", g, "imcd peak RSS (VmHWM), mlockall on (as shipped)",
             round(proc["imcd_hwm_kib"] / 1024, 2), "MiB", None, None, {"value_max": 10})
         fig("timer.vm.100hz.plant.cpu", g, f"imcd-plant CPU time (over {w:.0f} s)",
             round(proc["plant_ticks"] / proc["clk_tck"] / w * 100, 3), "% of a core")

@@ -52,9 +52,10 @@ phase() { # phase NAME RATE_HZ DURATION_S LOAD(0|1)
     local stale=$((rate * 3 / 10)) loads=()
     # The overrides of scripts/demo-bus (the VM stalls processes for up to ~160 ms): staleness
     # after 300 ms, a raised loop-health limit; JSON log lines, the loop timing line every 1 s.
+    # mlockall stays as shipped (on), so the RSS figure is what a gateway sees.
     env IMCD_BUS__INTERFACE=vcan0 IMCD_BUS__DBC_PATH=dbc/imcd.dbc \
         IMCD_BUS__STALE_PERIODS=$stale IMCD_BUS__CRUISE_STALE_PERIODS=$stale \
-        IMCD_LOOP__RATE_HZ=$rate IMCD_LOOP__MLOCKALL=false IMCD_LOOP__OVERRUN_LIMIT=50 \
+        IMCD_LOOP__RATE_HZ=$rate IMCD_LOOP__OVERRUN_LIMIT=50 \
         IMCD_TELEMETRY__LOG_FORMAT=json IMCD_TELEMETRY__LOOP_REPORT_PERIOD_S=1 \
         ${BENCH_FIFO:+IMCD_LOOP__SCHED_FIFO_PRIORITY=$BENCH_FIFO} \
         "$TOOLS/notify_exec" "$OUT/$name.notify" "/tmp/imcd-notify-$name" vcan0 100 -- \
