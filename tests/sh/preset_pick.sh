@@ -11,7 +11,7 @@ cd "$(dirname "$0")/../.."
 cargo build -q --release --bin imcctl
 target=$(cargo metadata --no-deps --format-version 1 |
     sed -n 's/.*"target_directory":"\([^"]*\)".*/\1/p')
-imcctl=$target/release/imcctl
+imcctl=${target}/release/imcctl
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/imcd-preset-pick.XXXXXX")
 trap 'rm -rf "$tmp"' EXIT
 
