@@ -724,6 +724,22 @@ fn frame_trigger_receiving_itself_ticks_every_period_when_every_frame_stops() {
         .any(|&(st, f)| st == STATE_FAULT && f & 1 != 0));
 }
 
+/// One WHEEL_SPEEDS frame (all wheels at 20 m/s, counter 0), to inject in bulk.
+fn wheel_speeds_frame(dbc: &Dbc) -> imcd::can::Frame {
+    dbc.message("WHEEL_SPEEDS")
+        .unwrap()
+        .encode_named(
+            &[
+                ("WHEEL_SPEED_FL", 20.0),
+                ("WHEEL_SPEED_FR", 20.0),
+                ("WHEEL_SPEED_RL", 20.0),
+                ("WHEEL_SPEED_RR", 20.0),
+            ],
+            0,
+        )
+        .unwrap()
+}
+
 /// Frame mode: a trigger-ID frame that fails its CRC carries no new speed, so it must not
 /// tick the loop (else a faulty node sets the loop's rate). 200 corrupted VEHICLE_DYNAMICS
 /// frames 1 ms apart: with the defect, up to 200 extra ticks and commands.
@@ -851,20 +867,7 @@ fn frame_trigger_receiving_itself_counts_receive_queue_drops() {
     hooks.delay_us.store(300_000, Ordering::Relaxed);
     std::thread::sleep(Duration::from_millis(30));
     hooks.delay_us.store(0, Ordering::Relaxed);
-    let f = s
-        .dbc
-        .message("WHEEL_SPEEDS")
-        .unwrap()
-        .encode_named(
-            &[
-                ("WHEEL_SPEED_FL", 20.0),
-                ("WHEEL_SPEED_FR", 20.0),
-                ("WHEEL_SPEED_RL", 20.0),
-                ("WHEEL_SPEED_RR", 20.0),
-            ],
-            0,
-        )
-        .unwrap();
+    let f = wheel_speeds_frame(&s.dbc);
     for _ in 0..500 {
         ctl.inject(BusEvent::Frame(imcd::can::Received { frame: f, t_ns: 1 }));
     }
@@ -954,20 +957,7 @@ fn a_bus_state_event_is_never_dropped_by_a_full_channel() {
     hooks.delay_us.store(300_000, Ordering::Relaxed);
     std::thread::sleep(Duration::from_millis(20));
     hooks.delay_us.store(0, Ordering::Relaxed);
-    let f = s
-        .dbc
-        .message("WHEEL_SPEEDS")
-        .unwrap()
-        .encode_named(
-            &[
-                ("WHEEL_SPEED_FL", 20.0),
-                ("WHEEL_SPEED_FR", 20.0),
-                ("WHEEL_SPEED_RL", 20.0),
-                ("WHEEL_SPEED_RR", 20.0),
-            ],
-            0,
-        )
-        .unwrap();
+    let f = wheel_speeds_frame(&s.dbc);
     for _ in 0..6000 {
         ctl.inject(BusEvent::Frame(imcd::can::Received { frame: f, t_ns: 1 }));
     }

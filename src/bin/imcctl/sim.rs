@@ -6,7 +6,9 @@
 use std::path::PathBuf;
 
 use imcd::imc::setpoint::{Profile, SetpointConfig};
-use imcd::imc::simulate::{simulate_each, DisturbanceKind, Sample, Scenario, MAX_SAMPLES};
+use imcd::imc::simulate::{
+    simulate_each, DisturbanceKind, Sample, Scenario, SimFigures, MAX_SAMPLES,
+};
 use imcd::imc::Design;
 use imcd::offline::CsvWriter;
 
@@ -249,8 +251,6 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&figs)?);
     } else {
-        let opt =
-            |v: Option<f64>| v.map_or("not within the run".to_string(), |v| format!("{v:.2} s"));
         println!(
             "{} {} lambda={} lambda_d={} plant={} model={} rate={} Hz anti-windup={}",
             spec.structure,
@@ -266,19 +266,7 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
             "set point: {} m/s, {} profile",
             sc.setpoint, args.setpoint_profile
         );
-        println!("IAE {:.4} m, ISE {:.4} m^2/s", figs.iae, figs.ise);
-        println!(
-            "set point: overshoot {:.2} %, settling (2 %) {}",
-            figs.overshoot_pct,
-            opt(figs.settling_time_s)
-        );
-        println!(
-            "disturbance: peak deviation {:.4} m/s, recovery (2 %) {}, IAE after {:.4} m",
-            figs.disturbance_peak_mps,
-            opt(figs.recovery_time_s),
-            figs.iae_after_disturbance
-        );
-        println!("command: peak |u| {:.3} plant units", figs.u_peak);
+        print_figures(&figs);
         println!(
             "command rate: peak |du/dt| {:.3} plant units/s; reference rate: peak |dr/dt| {:.3} m/s^2",
             extra.du_peak, extra.dr_peak
@@ -297,4 +285,23 @@ pub fn run(args: Args) -> anyhow::Result<i32> {
         }
     }
     Ok(if figs.diverged_at_s.is_some() { 2 } else { 0 })
+}
+
+/// The figures both `sim` and `sim --plant realistic` print: IAE, set-point and disturbance
+/// response, peak command.
+pub(super) fn print_figures(figs: &SimFigures) {
+    let opt = |v: Option<f64>| v.map_or("not within the run".to_string(), |v| format!("{v:.2} s"));
+    println!("IAE {:.4} m, ISE {:.4} m^2/s", figs.iae, figs.ise);
+    println!(
+        "set point: overshoot {:.2} %, settling (2 %) {}",
+        figs.overshoot_pct,
+        opt(figs.settling_time_s)
+    );
+    println!(
+        "disturbance: peak deviation {:.4} m/s, recovery (2 %) {}, IAE after {:.4} m",
+        figs.disturbance_peak_mps,
+        opt(figs.recovery_time_s),
+        figs.iae_after_disturbance
+    );
+    println!("command: peak |u| {:.3} plant units", figs.u_peak);
 }

@@ -177,7 +177,6 @@ fn print_summary(
 ) {
     let figs = &run.figures;
     let vf = &run.vehicle;
-    let opt = |v: Option<f64>| v.map_or("not within the run".to_string(), |v| format!("{v:.2} s"));
     println!(
         "{} {} lambda={} lambda_d={} model={} rate={} Hz anti-windup={}; plant: realistic",
         spec.structure,
@@ -208,19 +207,7 @@ fn print_summary(
         sc.setpoint,
         vehicle.setpoint_changes(run.point.speed_mps).len()
     );
-    println!("IAE {:.4} m, ISE {:.4} m^2/s", figs.iae, figs.ise);
-    println!(
-        "set point: overshoot {:.2} %, settling (2 %) {}",
-        figs.overshoot_pct,
-        opt(figs.settling_time_s)
-    );
-    println!(
-        "disturbance: peak deviation {:.4} m/s, recovery (2 %) {}, IAE after {:.4} m",
-        figs.disturbance_peak_mps,
-        opt(figs.recovery_time_s),
-        figs.iae_after_disturbance
-    );
-    println!("command: peak |u| {:.3} plant units", figs.u_peak);
+    super::sim::print_figures(figs);
     println!(
         "vehicle: driven slip peak {:.4}, lowest wheel slip {:.4}, friction used up to {:.1} %, speed {:.3} m/s lowest, {:.3} m/s at the end; wheel force demand {:.1} N at the end (tyres {:.1} N)",
         vf.slip_peak,
