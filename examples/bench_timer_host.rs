@@ -220,20 +220,8 @@ fn bench() -> anyhow::Result<()> {
 
     let bus = MemBus::with_clock(Mono);
     // The daemon's node, filtered to the IDs it consumes as its SocketCAN socket is.
-    let ids = lp
-        .inputs()
-        .receive_ids()
-        .iter()
-        .map(|&(id, ext)| {
-            if ext {
-                FrameId::extended(id)
-            } else {
-                FrameId::standard(id)
-            }
-        })
-        .collect();
     let daemon_node = bus.node(NodeConfig {
-        filter: RxFilter::Ids(ids),
+        filter: lp.inputs().receive_filter(),
         ..NodeConfig::default()
     });
 

@@ -281,6 +281,16 @@ impl BusInputs {
         ]
     }
 
+    /// [`BusInputs::receive_ids`] as the receive filter a bus node or socket takes.
+    pub fn receive_filter(&self) -> crate::can::bus::RxFilter {
+        crate::can::bus::RxFilter::Ids(
+            self.receive_ids()
+                .iter()
+                .map(|&(id, extended)| crate::can::bus::FrameId { id, extended })
+                .collect(),
+        )
+    }
+
     /// Takes one received frame into account.
     pub fn on_frame(&mut self, rx: &Received) -> FrameRole {
         let key = (rx.frame.id(), rx.frame.is_extended());

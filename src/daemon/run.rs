@@ -17,7 +17,6 @@ use std::sync::mpsc::sync_channel;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crate::can::bus::{FrameId, RxFilter};
 use crate::can::socketcan::{SocketCanBus, SocketCanConfig};
 use crate::can::{Bus, BusRx, Dbc, Received};
 
@@ -105,20 +104,8 @@ pub fn build_loop(cfg: &Config, prepared: &Prepared) -> Result<(Dbc, ControlLoop
 /// Runs the daemon until SIGTERM/SIGINT (then the last frame sent is the safe command).
 pub fn run(cfg: &Config, prepared: &Prepared) -> Result<(), RunError> {
     let (_dbc, lp) = build_loop(cfg, prepared)?;
-    let ids: Vec<FrameId> = lp
-        .inputs()
-        .receive_ids()
-        .iter()
-        .map(|&(id, ext)| {
-            if ext {
-                FrameId::extended(id)
-            } else {
-                FrameId::standard(id)
-            }
-        })
-        .collect();
     let bus = SocketCanBus::open(
-        SocketCanConfig::new(cfg.bus.interface.clone()).with_filter(RxFilter::Ids(ids)),
+        SocketCanConfig::new(cfg.bus.interface.clone()).with_filter(lp.inputs().receive_filter()),
     )?;
     tracing::info!(
         interface = %cfg.bus.interface,

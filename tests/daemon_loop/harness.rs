@@ -313,13 +313,7 @@ impl Rig {
         let clock = ManualClock::new(T0_NS);
         let bus = MemBus::with_clock(clock.clone());
         let lp = b.lp.clone();
-        let ids = lp
-            .inputs()
-            .receive_ids()
-            .iter()
-            .map(|&(id, extended)| FrameId { id, extended })
-            .collect();
-        let daemon = Node::new(&bus, RxFilter::Ids(ids));
+        let daemon = Node::new(&bus, lp.inputs().receive_filter());
         let actuator = Codec::new(&b.dbc, &b.cfg.bus.messages.actuator);
         let status = Codec::new(&b.dbc, &b.cfg.bus.messages.status);
         let plant = Node::new(&bus, RxFilter::Ids(vec![actuator.id(), status.id()]));
