@@ -43,6 +43,7 @@ mod docs;
 
 fn main() -> ExitCode {
     imcd::daemon::rt::small_default_thread_stacks();
+    imcd::daemon::rt::one_malloc_arena();
     if let Err(e) = imcd::daemon::shutdown::install() {
         eprintln!("imcd: cannot install the SIGTERM handler: {e}");
         return ExitCode::from(exit::FAILURE);

@@ -7,7 +7,7 @@
 
 use super::crc::frame_crc;
 use super::frame::{Frame, FrameError, FrameKind};
-use super::signal::{MuxRole, RawError, SignalCodec, SignalRole};
+use super::signal::{MuxRole, RawError, SignalCodec, SignalRole, PADDED};
 
 /// A message of the DBC, ready to encode and decode.
 #[derive(Clone, Debug)]
@@ -257,12 +257,11 @@ impl MessageCodec {
                 got: values.len(),
             });
         }
-        let mut buf = [0u8; 64];
-        let data = &mut buf[..usize::from(self.dlc)];
+        let mut buf = [0u8; PADDED];
         let mux_value = match self.multiplexor {
             Some(m) => {
                 let raw = self.raw_for(m, values[m])?;
-                self.signals[m].insert(data, raw);
+                self.signals[m].insert_padded(&mut buf, raw);
                 Some(raw)
             }
             None => None,
@@ -277,7 +276,7 @@ impl MessageCodec {
                 }
             }
             let raw = self.raw_for(i, values[i])?;
-            s.insert(data, raw);
+            s.insert_padded(&mut buf, raw);
         }
         if let Some(c) = self.counter {
             let max = ((1u16 << self.signals[c].size) - 1) as u8;
@@ -288,12 +287,17 @@ impl MessageCodec {
                     max,
                 });
             }
-            self.signals[c].insert(data, u64::from(counter));
+            self.signals[c].insert_padded(&mut buf, u64::from(counter));
         }
         if let Some(c) = self.crc {
-            let crc = frame_crc(self.data_id.unwrap_or(0), data, self.crc_byte);
-            self.signals[c].insert(data, u64::from(crc));
+            let crc = frame_crc(
+                self.data_id.unwrap_or(0),
+                &buf[..usize::from(self.dlc)],
+                self.crc_byte,
+            );
+            self.signals[c].insert_padded(&mut buf, u64::from(crc));
         }
+        let data = &buf[..usize::from(self.dlc)];
         let frame = if self.dlc > 8 {
             Frame::fd(self.id, self.extended, data, true, false)?
         } else {
@@ -374,8 +378,10 @@ impl MessageCodec {
     /// with the values still unpacked, for tools that show what a corrupted frame said.
     pub fn unpack(&self, frame: &Frame, out: &mut [f64]) -> Result<DecodeInfo, DecodeError> {
         self.check_frame(frame, out.len())?;
-        let data = frame.data();
-        let mux = self.multiplexor.map(|m| self.signals[m].extract(data));
+        let buf = frame.padded_data();
+        let mux = self
+            .multiplexor
+            .map(|m| self.signals[m].extract_padded(buf));
         let mut out_of_range = None;
         for (i, (s, slot)) in self.signals.iter().zip(out.iter_mut()).enumerate() {
             if let MuxRole::Multiplexed(k) = s.mux {
@@ -384,16 +390,18 @@ impl MessageCodec {
                     continue;
                 }
             }
-            let v = s.physical(s.extract(data));
+            let v = s.physical(s.extract_padded(buf));
             if out_of_range.is_none() && !s.in_range(v) {
                 out_of_range = Some(i);
             }
             *slot = v;
         }
-        let counter = self.counter.map(|c| self.signals[c].extract(data) as u8);
+        let counter = self
+            .counter
+            .map(|c| self.signals[c].extract_padded(buf) as u8);
         let crc_mismatch = self.crc.and_then(|c| {
-            let got = self.signals[c].extract(data) as u8;
-            let expected = frame_crc(self.data_id.unwrap_or(0), data, self.crc_byte);
+            let got = self.signals[c].extract_padded(buf) as u8;
+            let expected = frame_crc(self.data_id.unwrap_or(0), frame.data(), self.crc_byte);
             (got != expected).then_some(CrcMismatch { expected, got })
         });
         Ok(DecodeInfo {

@@ -147,6 +147,12 @@ impl Frame {
             _ => &self.data[..self.len as usize],
         }
     }
+    /// The whole 64-byte payload buffer, past the frame's length too (what lies there is not
+    /// the frame's: readers mask it off), for the codec's word reads.
+    pub(crate) fn padded_data(&self) -> &[u8; 64] {
+        &self.data
+    }
+
     /// Mutable payload, for codecs that fill a frame in place.
     pub fn data_mut(&mut self) -> &mut [u8] {
         match self.kind {

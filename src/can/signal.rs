@@ -83,6 +83,12 @@ pub(crate) struct Layout {
     pub(crate) first_byte: u8,
     pub(crate) n_bytes: u8,
     pub(crate) shift: u8,
+    /// The same bits read as the 8-byte word at `first_byte` of a 64-byte payload buffer: the
+    /// right shift that brings the field to bit 0 of that word. `None` when the field spans
+    /// more than 8 bytes or the word would run past byte 63 (then the byte loop reads it).
+    /// One load, one shift and one mask per signal instead of a loop per byte: the control
+    /// thread unpacks every consumed frame and packs ACTUATOR_CMD on each tick's latency path.
+    pub(crate) word_shift: Option<u8>,
 }
 
 impl Layout {
@@ -111,10 +117,18 @@ impl Layout {
         if last >= frame_len as u64 {
             return None;
         }
+        let n_bytes = last - first + 1;
+        let word_shift = (n_bytes <= 8 && first + 8 <= PADDED as u64).then(|| match order {
+            // The field's bytes are the word's low bytes.
+            ByteOrder::LittleEndian => shift as u8,
+            // The field's bytes are the word's high bytes.
+            ByteOrder::BigEndian => (8 * (8 - n_bytes) + shift) as u8,
+        });
         Some(Layout {
             first_byte: first as u8,
-            n_bytes: (last - first + 1) as u8,
+            n_bytes: n_bytes as u8,
             shift: shift as u8,
+            word_shift,
         })
     }
 
@@ -139,6 +153,9 @@ impl Layout {
         mask
     }
 }
+
+/// The payload buffer the word reads and writes work on: a CAN FD frame's largest payload.
+pub(crate) const PADDED: usize = 64;
 
 #[inline]
 fn mask(size: u8) -> u64 {
@@ -254,6 +271,53 @@ impl SignalCodec {
             }
         }
         ((acc >> l.shift) as u64) & mask(self.size)
+    }
+
+    /// Reads the raw bits from a whole 64-byte payload buffer (bytes past the frame's length
+    /// are never part of the field: any value there is masked off). Same result as
+    /// [`Self::extract`] on the frame's bytes.
+    #[inline]
+    pub(crate) fn extract_padded(&self, buf: &[u8; PADDED]) -> u64 {
+        let l = self.layout;
+        match l.word_shift {
+            Some(sh) => {
+                let at = usize::from(l.first_byte);
+                let mut w = [0u8; 8];
+                w.copy_from_slice(&buf[at..at + 8]);
+                let word = match self.byte_order {
+                    ByteOrder::LittleEndian => u64::from_le_bytes(w),
+                    ByteOrder::BigEndian => u64::from_be_bytes(w),
+                };
+                (word >> sh) & mask(self.size)
+            }
+            None => self.extract(buf),
+        }
+    }
+
+    /// Writes raw bits into a whole 64-byte payload buffer, leaving every other bit as it was.
+    /// Same result as [`Self::insert`] on the frame's bytes.
+    #[inline]
+    pub(crate) fn insert_padded(&self, buf: &mut [u8; PADDED], raw: u64) {
+        let l = self.layout;
+        match l.word_shift {
+            Some(sh) => {
+                let at = usize::from(l.first_byte);
+                let mut w = [0u8; 8];
+                w.copy_from_slice(&buf[at..at + 8]);
+                let field = mask(self.size) << sh;
+                let value = (raw & mask(self.size)) << sh;
+                let bytes = match self.byte_order {
+                    ByteOrder::LittleEndian => {
+                        ((u64::from_le_bytes(w) & !field) | value).to_le_bytes()
+                    }
+                    ByteOrder::BigEndian => {
+                        ((u64::from_be_bytes(w) & !field) | value).to_be_bytes()
+                    }
+                };
+                buf[at..at + 8].copy_from_slice(&bytes);
+            }
+            None => self.insert(buf, raw),
+        }
     }
 
     /// Writes raw bits (already masked to `size`) into a payload long enough for them.
@@ -536,6 +600,54 @@ mod tests {
                 }
             }
         }
+    }
+
+    // The word path must read and write exactly the bits the byte loop does, for every start
+    // bit, size and order that fits a 64-byte payload (the byte loop is checked against the
+    // DBC definition by the closed-form layouts above).
+    #[test]
+    fn word_path_matches_byte_loop_for_every_layout() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut words = 0;
+        for order in [ByteOrder::LittleEndian, ByteOrder::BigEndian] {
+            for size in 1..=64u8 {
+                for start in 0..(PADDED as u64 * 8) {
+                    let Some(layout) = Layout::new(start, u64::from(size), order, PADDED) else {
+                        continue;
+                    };
+                    let mut s = sig(0, 1, order, ValueKind::Unsigned, 1);
+                    s.size = size;
+                    s.layout = layout;
+                    words += usize::from(layout.word_shift.is_some());
+                    let mut buf = [0u8; PADDED];
+                    buf.iter_mut().for_each(|b| *b = next() as u8);
+                    assert_eq!(
+                        s.extract_padded(&buf),
+                        s.extract(&buf),
+                        "{order:?} {start}|{size}"
+                    );
+                    let raw = next() & mask(size);
+                    let (mut a, mut b) = (buf, buf);
+                    s.insert_padded(&mut a, raw);
+                    s.insert(&mut b, raw);
+                    assert_eq!(a, b, "{order:?} {start}|{size} insert");
+                    assert_eq!(
+                        s.extract_padded(&a),
+                        raw,
+                        "{order:?} {start}|{size} round trip"
+                    );
+                }
+            }
+        }
+        // Most layouts take the word path; the rest (more than 8 bytes, or near byte 63)
+        // the byte loop.
+        assert!(words > 30_000, "{words} layouts on the word path");
     }
 
     #[test]

@@ -119,6 +119,19 @@ pub fn small_default_thread_stacks() {
     }
 }
 
+/// Makes every thread allocate from the main heap. glibc gives each thread that allocates an
+/// arena of its own, whose first 132 KiB are mapped at once and, with memory locked, resident:
+/// measured in the VM, three of them were 396 KiB of imcd's 10.2 MiB. The daemon's threads
+/// allocate while starting and for the odd log line, never on the tick, so they do not contend.
+/// Call it first in `main`, before any thread starts; [`lock_memory`] calls it too.
+pub fn one_malloc_arena() {
+    #[cfg(target_env = "gnu")]
+    // SAFETY: mallopt takes two integers; M_ARENA_MAX only bounds arenas made from now on.
+    unsafe {
+        libc::mallopt(libc::M_ARENA_MAX, 1);
+    }
+}
+
 /// Locks all current and future memory of the process, so no tick waits on a page fault.
 pub fn lock_memory() -> Result<(), RtError> {
     let limit = memlock_limit();
@@ -128,6 +141,7 @@ pub fn lock_memory() -> Result<(), RtError> {
             limit_bytes: limit.unwrap_or(0),
         });
     }
+    one_malloc_arena();
     // SAFETY: mlockall takes flags only.
     let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
     if rc != 0 {

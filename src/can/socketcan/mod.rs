@@ -77,6 +77,7 @@
 //! (`ppoll`, `recvmmsg` and its buffers and control messages in `sys.rs`). Counted with
 //! `grep -o 'unsafe [{]' src/can/socketcan/*.rs`.
 
+mod coarse_wait;
 mod rx;
 mod sys;
 pub mod wire;
@@ -253,7 +254,8 @@ impl Bus for SocketCanBus {
     }
 }
 
-/// Sending half: the crate's non-blocking `write_frame` on the node's socket, from any thread.
+/// Sending half: a `send(MSG_DONTWAIT)` of the kernel's frame bytes on the node's socket, from
+/// any thread.
 #[derive(Clone)]
 pub struct SocketCanTx {
     shared: Arc<Shared>,
@@ -268,17 +270,22 @@ impl SocketCanTx {
 
 impl BusTx for SocketCanTx {
     fn try_send(&self, frame: &Frame) -> Result<SendOutcome, BusError> {
-        let Some(out) = wire::encode(frame) else {
-            return Err(self.shared.io(
-                "send (frame the socketcan crate refuses)",
-                std::io::ErrorKind::InvalidInput.into(),
-            ));
-        };
+        let (bytes, len) = wire::kernel_bytes(frame);
         let sock = self.shared.sock();
         let outcome = match sock.as_ref() {
             None => SendOutcome::Dropped(crate::can::bus::DropReason::Down),
-            Some(s) => match s.write_frame(&out) {
-                Ok(()) => SendOutcome::Sent,
+            // Never blocks, whatever the descriptor's O_NONBLOCK says (the blocking receive
+            // clears it): a full queue is a dropped frame, not a stalled loop.
+            Some(s) => match s
+                .as_raw_socket()
+                .send_with_flags(&bytes[..len], libc::MSG_DONTWAIT)
+            {
+                Ok(n) if n == len => SendOutcome::Sent,
+                Ok(_) => {
+                    return Err(self
+                        .shared
+                        .io("send (short write)", std::io::ErrorKind::WriteZero.into()))
+                }
                 Err(e) => match e.raw_os_error().and_then(wire::send_errno) {
                     Some(reason) => SendOutcome::Dropped(reason),
                     None => return Err(self.shared.io("send", e)),
@@ -418,6 +425,52 @@ mod tests {
             "{s:?}"
         );
         assert_eq!(rx.state(), BusState::BusOff);
+    }
+
+    // A long wait blocks in the read itself (the descriptor turns blocking, SO_RCVTIMEO set),
+    // takes a frame that arrives during it, and times out no earlier than asked; the send
+    // on the same, now blocking, descriptor still never blocks: a full queue drops.
+    #[test]
+    fn a_long_wait_blocks_in_the_read_and_the_send_still_never_blocks() {
+        use crate::can::bus::BlockingRx;
+        let (tx, mut rx, kernel) = node_on_a_pair();
+        let sock = tx.shared.sock().clone().expect("open");
+        assert!(sock.nonblocking().unwrap());
+        let k = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(60));
+            kernel.send(&kernel_bytes(0x9, 0, &[1], false)).unwrap();
+            kernel
+        });
+        let ev = rx.recv_timeout(Duration::from_secs(5)).unwrap();
+        assert!(
+            matches!(ev, Some(BusEvent::Frame(r)) if r.frame.id() == 0x9),
+            "{ev:?}"
+        );
+        let kernel = k.join().unwrap();
+        assert!(!sock.nonblocking().unwrap(), "the wait blocked in the read");
+        assert!(sock.read_timeout().unwrap().is_some());
+        let t = std::time::Instant::now();
+        assert_eq!(rx.recv_timeout(Duration::from_millis(300)).unwrap(), None);
+        assert!(
+            t.elapsed() >= Duration::from_millis(300),
+            "{:?}",
+            t.elapsed()
+        );
+        // The peer reads nothing: its queue fills, and every further send is a drop.
+        let (done_tx, done_rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let f = Frame::standard(0x100, &[0; 6]).unwrap();
+            let outcomes: Vec<_> = (0..2000).map(|_| tx.try_send(&f).unwrap()).collect();
+            done_tx.send(outcomes).unwrap();
+        });
+        let outcomes = done_rx
+            .recv_timeout(Duration::from_secs(10))
+            .expect("try_send blocked on a full queue");
+        assert!(outcomes.contains(&SendOutcome::Sent));
+        assert!(outcomes.contains(&SendOutcome::Dropped(
+            crate::can::bus::DropReason::QueueFull
+        )));
+        drop(kernel);
     }
 
     #[test]

@@ -11,7 +11,7 @@ use tokio::io::unix::AsyncFd;
 use tokio::io::Interest;
 
 use super::wire::{self, Decoded, RecvFailure};
-use super::{open_socket, sys, FdRef, Shared};
+use super::{coarse_wait, open_socket, sys, FdRef, Shared};
 use crate::can::bus::{
     error_events, BlockingRx, BusError, BusEvent, BusRx, BusState, BusStats, Counters,
 };
@@ -45,6 +45,22 @@ pub struct SocketCanRx {
     fresh_empty: bool,
     /// Blocking receive: the buffers of one `recvmmsg`, allocated once.
     batch: Box<sys::Batch>,
+    /// Blocking receive: the socket's state for reads that block ([`coarse_wait`]).
+    coarse: Coarse,
+}
+
+/// What the blocking receive did to the descriptor so that a read can block under
+/// `SO_RCVTIMEO` ([`coarse_wait`]); reset with the socket.
+#[derive(Debug, Default)]
+struct Coarse {
+    /// The kernel tick `SO_RCVTIMEO` counts in, once measured; zero when it cannot be used
+    /// (every wait is then `ppoll`).
+    tick: Option<Duration>,
+    /// The `SO_RCVTIMEO` set now.
+    timeout: Option<Duration>,
+    /// `O_NONBLOCK` was cleared (the send passes `MSG_DONTWAIT` itself; the async receive
+    /// sets it back).
+    blocking: bool,
 }
 
 pub(super) fn unix_ns(t: SystemTime) -> u64 {
@@ -73,6 +89,7 @@ impl SocketCanRx {
             next_up_check: None,
             fresh_empty: false,
             batch: sys::Batch::new(),
+            coarse: Coarse::default(),
         }
     }
 
@@ -83,6 +100,13 @@ impl SocketCanRx {
 
     /// Reads one datagram (waiting for it) and queues the events it means.
     async fn read_one(&mut self) -> Result<(), BusError> {
+        if self.coarse.blocking {
+            if let Some(fd) = &self.fd {
+                fd.set_nonblocking(true)
+                    .map_err(|e| self.shared.io("fcntl(O_NONBLOCK)", e))?;
+            }
+            self.coarse = Coarse::default();
+        }
         if self.afd.is_none() {
             let Some(fd) = self.fd.clone() else {
                 self.go_down(true);
@@ -171,6 +195,7 @@ impl SocketCanRx {
         if gone {
             self.afd = None;
             self.fd = None;
+            self.coarse = Coarse::default();
             self.shared.close();
         }
         if !self.down {
@@ -232,6 +257,40 @@ impl SocketCanRx {
     }
 }
 
+impl SocketCanRx {
+    /// Readies `fd` for a read that blocks at most as long as is sure to end within `wait`
+    /// ([`coarse_wait::budget`]): `O_NONBLOCK` off, `SO_RCVTIMEO` within the budget. False
+    /// when no such read fits (or the socket refuses the settings: then never again on this
+    /// socket, and the descriptor is left non-blocking): the caller waits in `ppoll`.
+    fn block_within(&mut self, fd: &CanFdSocket, wait: Duration) -> bool {
+        let c = &mut self.coarse;
+        let tick = *c
+            .tick
+            .get_or_insert_with(|| sys::timeout_tick(fd).unwrap_or(Duration::ZERO));
+        let Some(budget) = coarse_wait::budget(wait, tick) else {
+            return false;
+        };
+        let set = match coarse_wait::retune(c.timeout, budget, tick) {
+            None => Ok(()),
+            Some(t) => fd.set_read_timeout(t).map(|()| c.timeout = Some(t)),
+        };
+        let set = set.and_then(|()| match c.blocking {
+            true => Ok(()),
+            false => fd.set_nonblocking(false).map(|()| c.blocking = true),
+        });
+        if let Err(e) = set {
+            tracing::debug!(iface = %self.shared.cfg.iface, "blocking receive unavailable, using ppoll: {e}");
+            let _ = fd.set_nonblocking(true);
+            *c = Coarse {
+                tick: Some(Duration::ZERO),
+                ..Coarse::default()
+            };
+            return false;
+        }
+        true
+    }
+}
+
 impl BusRx for SocketCanRx {
     async fn recv(&mut self) -> Result<BusEvent, BusError> {
         loop {
@@ -255,12 +314,13 @@ impl BusRx for SocketCanRx {
     }
 }
 
-/// Waiting on the calling thread: `ppoll` on the socket up to the timeout, then one
-/// non-blocking `recvmmsg` of everything queued (up to [`sys::BATCH`] datagrams). No runtime,
-/// no other thread: a wake-up costs the reader one `ppoll` and one read, and a batch shorter
-/// than [`sys::BATCH`] says the queue is empty, so the drain after a trigger frame needs no
-/// read that fails with `EAGAIN`. The high-water mark counts datagrams read back to back
-/// before a read came back short or empty.
+/// Waiting on the calling thread: one `recvmmsg` of everything queued (up to [`sys::BATCH`]
+/// datagrams) that blocks for the first while its `SO_RCVTIMEO` surely ends before the
+/// timeout ([`coarse_wait`]), then `ppoll` for the rest of the timeout and a non-blocking
+/// `recvmmsg`. No runtime, no other thread: a frame that arrives during the blocking read
+/// costs the reader that one call, and a batch shorter than [`sys::BATCH`] says the queue is
+/// empty, so the drain after a trigger frame needs no read that fails with `EAGAIN`. The
+/// high-water mark counts datagrams read back to back before a read came back short or empty.
 impl BlockingRx for SocketCanRx {
     fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<BusEvent>, BusError> {
         // No clock read for a zero timeout (the drain after each trigger frame).
@@ -296,19 +356,27 @@ impl BlockingRx for SocketCanRx {
                 self.go_down(true);
                 continue;
             };
-            // Seen empty and time left: wait for it. No time left: one read says what is there.
+            // Seen empty and time left: wait for it, in a read that blocks while its timeout
+            // surely ends first, else in ppoll. No time left: one read says what is there.
             let wait = left();
+            let mut empty = sys::Empty::Return;
             if self.drained && !wait.is_zero() {
                 self.fresh_empty = false;
-                match sys::wait_readable(&fd, wait) {
-                    Ok(true) => self.drained = false,
-                    Ok(false) => return Ok(None),
-                    Err(e) if e.raw_os_error() == Some(libc::EINTR) => continue,
-                    Err(e) => return Err(self.shared.io("ppoll", e)),
+                if self.block_within(&fd, wait) {
+                    empty = sys::Empty::WaitForOne;
+                } else {
+                    match sys::wait_readable(&fd, wait) {
+                        Ok(true) => self.drained = false,
+                        Ok(false) => return Ok(None),
+                        Err(e) if e.raw_os_error() == Some(libc::EINTR) => continue,
+                        Err(e) => return Err(self.shared.io("ppoll", e)),
+                    }
                 }
             }
             self.fresh_empty = false;
-            match sys::recv_batch(&fd, &mut self.batch) {
+            match sys::recv_batch(&fd, &mut self.batch, empty) {
+                // Nothing queued, or nothing within the blocking read's timeout: the rest of
+                // the wait (if any) is the next round's.
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
                     self.drained = true;
                     self.run = 0;

@@ -215,11 +215,31 @@ impl Batch {
     }
 }
 
-/// Reads every queued datagram, up to [`BATCH`], with one `recvmmsg(MSG_DONTWAIT)`: the
-/// frame-triggered loop takes what a wake-up brought in one system call, and a batch shorter
-/// than [`BATCH`] says the queue was empty (no read that fails with `EAGAIN` is needed).
-/// `WouldBlock` when nothing is queued.
-pub fn recv_batch(sock: &CanFdSocket, b: &mut Batch) -> io::Result<usize> {
+/// How a [`recv_batch`] treats an empty queue.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Empty {
+    /// `WouldBlock` at once (`MSG_DONTWAIT`).
+    Return,
+    /// Wait for the first datagram, up to the socket's `SO_RCVTIMEO` (then `WouldBlock`),
+    /// and take the rest without waiting (`MSG_WAITFORONE`). Needs a blocking descriptor.
+    WaitForOne,
+}
+
+/// The kernel's timer tick as `SO_RCVTIMEO` rounds to it: a 1 us timeout set and read back
+/// (the kernel keeps whole ticks). Leaves no timeout set. `None` if the socket will not say.
+pub fn timeout_tick(sock: &CanFdSocket) -> Option<std::time::Duration> {
+    sock.set_read_timeout(std::time::Duration::from_micros(1))
+        .ok()?;
+    let tick = sock.read_timeout().ok().flatten();
+    sock.set_read_timeout(None).ok()?;
+    tick.filter(|t| !t.is_zero())
+}
+
+/// Reads every queued datagram, up to [`BATCH`], with one `recvmmsg`: the frame-triggered
+/// loop takes what a wake-up brought in one system call, and a batch shorter than [`BATCH`]
+/// says the queue was empty (no read that fails with `EAGAIN` is needed). `WouldBlock` when
+/// nothing is queued, or for [`Empty::WaitForOne`] when nothing came within `SO_RCVTIMEO`.
+pub fn recv_batch(sock: &CanFdSocket, b: &mut Batch, empty: Empty) -> io::Result<usize> {
     // SAFETY: plain old data, zeroes are valid (null pointers, zero lengths) until set below.
     let mut iov: [libc::iovec; BATCH] = unsafe { std::mem::zeroed() };
     let mut msgs: [libc::mmsghdr; BATCH] = unsafe { std::mem::zeroed() };
@@ -234,6 +254,10 @@ pub fn recv_batch(sock: &CanFdSocket, b: &mut Batch) -> io::Result<usize> {
         h.msg_control = b.ctrl[i].0.as_mut_ptr().cast();
         h.msg_controllen = size_of::<Ctrl>() as _;
     }
+    let flags = match empty {
+        Empty::Return => libc::MSG_DONTWAIT,
+        Empty::WaitForOne => libc::MSG_WAITFORONE,
+    };
     // SAFETY: BATCH valid headers, each pointing at live buffers of the given lengths (in `b`
     // and `iov`, which outlive the call); no timeout pointer.
     let n = unsafe {
@@ -241,7 +265,7 @@ pub fn recv_batch(sock: &CanFdSocket, b: &mut Batch) -> io::Result<usize> {
             sock.as_raw_fd(),
             msgs.as_mut_ptr(),
             BATCH as libc::c_uint,
-            libc::MSG_DONTWAIT,
+            flags,
             std::ptr::null_mut(),
         )
     };

@@ -3,11 +3,7 @@
 //! kernel.
 
 use socketcan::errors::ControllerProblems;
-use socketcan::id::FdFlags;
-use socketcan::{
-    CanAnyFrame, CanDataFrame, CanError, CanErrorFrame, CanFdFrame, CanRemoteFrame, EmbeddedFrame,
-    ExtendedId, Frame as _, Id, StandardId,
-};
+use socketcan::{CanAnyFrame, CanError, CanErrorFrame, EmbeddedFrame, Frame as _};
 
 use crate::can::bus::{DropReason, ErrorReport, FrameId, RxFilter};
 use crate::can::frame::{Frame, FrameKind};
@@ -16,27 +12,41 @@ const EFF_FLAG: u32 = 0x8000_0000;
 const SFF_MASK: u32 = 0x0000_07FF;
 const EFF_MASK: u32 = 0x1FFF_FFFF;
 
-/// `frame` as the crate's frame, ready for `write_frame`. `None` only if the crate refuses
-/// what [`Frame`] already validated (identifier range, length), i.e. never for a built frame.
-pub fn encode(frame: &Frame) -> Option<CanAnyFrame> {
-    let id: Id = if frame.is_extended() {
-        ExtendedId::new(frame.id())?.into()
-    } else {
-        StandardId::new(u16::try_from(frame.id()).ok()?)?.into()
-    };
-    Some(match frame.kind() {
-        FrameKind::Data => CanDataFrame::new(id, frame.data())?.into(),
-        // For a remote frame the length is the requested DLC.
-        FrameKind::Remote => CanRemoteFrame::new_remote(id, frame.len())?.into(),
-        FrameKind::Fd { brs, esi } => {
-            let mut flags = FdFlags::empty();
-            flags.set(FdFlags::BRS, brs);
-            flags.set(FdFlags::ESI, esi);
-            // The crate sets FDF itself (Linux >= 6.0 marks every FD frame with it; older
-            // kernels ignore it).
-            CanFdFrame::with_flags(id, frame.data(), flags)?.into()
+/// The kernel's `struct can_frame` (16 bytes) or `struct canfd_frame` (72 bytes) for `frame`
+/// (linux/can.h): `can_id` in host order with `CAN_EFF_FLAG`/`CAN_RTR_FLAG`, `len` (a remote
+/// frame's requested DLC), `flags` (FD: `CANFD_FDF`, as the crate sets it, with BRS and ESI),
+/// two reserved bytes, the data. Built here, not by the crate, so that the send can say
+/// `MSG_DONTWAIT` itself: the crate's write relies on the descriptor's `O_NONBLOCK`, which
+/// the frame-triggered loop's blocking receive clears (see `rx.rs`).
+pub fn kernel_bytes(frame: &Frame) -> ([u8; libc::CANFD_MTU], usize) {
+    let mut b = [0u8; libc::CANFD_MTU];
+    let mut id = frame.id();
+    if frame.is_extended() {
+        id |= EFF_FLAG;
+    }
+    let (len, flags, mtu) = match frame.kind() {
+        FrameKind::Data => (frame.len(), 0, libc::CAN_MTU),
+        FrameKind::Remote => {
+            id |= libc::CAN_RTR_FLAG;
+            (frame.len(), 0, libc::CAN_MTU)
         }
-    })
+        FrameKind::Fd { brs, esi } => {
+            let mut f = libc::CANFD_FDF as u8;
+            if brs {
+                f |= libc::CANFD_BRS as u8;
+            }
+            if esi {
+                f |= libc::CANFD_ESI as u8;
+            }
+            (frame.len(), f, libc::CANFD_MTU)
+        }
+    };
+    b[0..4].copy_from_slice(&id.to_ne_bytes());
+    b[4] = len as u8;
+    b[5] = flags;
+    let data = frame.data();
+    b[8..8 + data.len()].copy_from_slice(data);
+    (b, mtu)
 }
 
 /// What one received datagram was.
@@ -152,6 +162,33 @@ pub fn recv_errno(errno: i32) -> RecvFailure {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use socketcan::id::FdFlags;
+    use socketcan::{CanDataFrame, CanFdFrame, CanRemoteFrame, ExtendedId, Id, StandardId};
+
+    /// `frame` as the crate's frame (the tests build received datagrams with it). `None` only if
+    /// the crate refuses what [`Frame`] already validated (identifier range, length), i.e. never
+    /// for a built frame.
+    fn encode(frame: &Frame) -> Option<CanAnyFrame> {
+        let id: Id = if frame.is_extended() {
+            ExtendedId::new(frame.id())?.into()
+        } else {
+            StandardId::new(u16::try_from(frame.id()).ok()?)?.into()
+        };
+        Some(match frame.kind() {
+            FrameKind::Data => CanDataFrame::new(id, frame.data())?.into(),
+            // For a remote frame the length is the requested DLC.
+            FrameKind::Remote => CanRemoteFrame::new_remote(id, frame.len())?.into(),
+            FrameKind::Fd { brs, esi } => {
+                let mut flags = FdFlags::empty();
+                flags.set(FdFlags::BRS, brs);
+                flags.set(FdFlags::ESI, esi);
+                // The crate sets FDF itself (Linux >= 6.0 marks every FD frame with it; older
+                // kernels ignore it).
+                CanFdFrame::with_flags(id, frame.data(), flags)?.into()
+            }
+        })
+    }
+
     use crate::can::bus::{err_class, err_crtl, BusState};
 
     fn round_trip(f: Frame) -> Decoded {
