@@ -91,6 +91,23 @@ pub struct TickOutput {
     pub structure_refused: Option<StructureRefusal>,
 }
 
+/// The first half of a tick ([`ControlLoop::command`]): the ACTUATOR_CMD to send now, and
+/// what [`ControlLoop::complete`] needs to finish the tick.
+#[derive(Clone, Copy, Debug)]
+#[must_use = "send the actuator frame, then pass this to ControlLoop::complete"]
+pub struct TickCommand {
+    /// The ACTUATOR_CMD frame to send now.
+    pub actuator: Frame,
+    /// The command that goes out, as the controller sees it (plant units).
+    applied: f64,
+    now_ns: u64,
+    health: LoopHealth,
+    safety: Output,
+    inputs: Snapshot,
+    requested_effort: f64,
+    structure_refused: Option<StructureRefusal>,
+}
+
 /// Why the loop could not be built.
 #[derive(Debug, thiserror::Error)]
 pub enum SetupError {
@@ -223,6 +240,8 @@ pub struct ControlLoop {
     last_now_ns: u64,
     /// The daemon is stopping: every tick is a cancel, no engage is taken.
     stopping: bool,
+    /// A [`ControlLoop::command`] awaits its [`ControlLoop::complete`].
+    open_tick: bool,
 }
 
 impl ControlLoop {
@@ -298,6 +317,7 @@ impl ControlLoop {
             u0: 0.0,
             computed: false,
             stopping: false,
+            open_tick: false,
         })
     }
 
@@ -385,6 +405,18 @@ impl ControlLoop {
 
     /// Runs one control period at `now_ns` (ns, any monotonic origin).
     pub fn tick(&mut self, now_ns: u64, health: LoopHealth) -> TickOutput {
+        let c = self.command(now_ns, health);
+        self.complete(c)
+    }
+
+    /// The first half of [`Self::tick`]: everything the ACTUATOR_CMD depends on (steps 1-4).
+    /// The run-time thread sends [`TickCommand::actuator`] before [`Self::complete`] does the
+    /// rest, which only prepares the next period and the telemetry, so that none of it lies
+    /// between a trigger frame and its command (BENCHMARKS.md, frame-to-command latency).
+    /// Every `command` must be followed by its `complete` before the next `command`.
+    pub fn command(&mut self, now_ns: u64, health: LoopHealth) -> TickCommand {
+        debug_assert!(!self.open_tick, "command() twice without complete()");
+        self.open_tick = true;
         self.last_now_ns = now_ns;
         let snap = self.inputs.snapshot(now_ns);
         let was_active = self.envelope.state() == State::Active;
@@ -455,6 +487,32 @@ impl ControlLoop {
                     .effort_of(self.envelope.safe_command().as_request()),
             ),
         };
+        TickCommand {
+            actuator,
+            applied,
+            now_ns,
+            health,
+            safety: out,
+            inputs: snap,
+            requested_effort,
+            structure_refused,
+        }
+    }
+
+    /// The second half of [`Self::tick`] (steps 5-6): tells the controller the command that
+    /// went out and encodes IMCD_STATUS when due.
+    pub fn complete(&mut self, c: TickCommand) -> TickOutput {
+        self.open_tick = false;
+        let TickCommand {
+            actuator,
+            applied,
+            now_ns,
+            health,
+            safety: out,
+            inputs: snap,
+            requested_effort,
+            structure_refused,
+        } = c;
         if out.engaged_now {
             self.y0 = snap.speed_mps;
             self.u0 = applied;

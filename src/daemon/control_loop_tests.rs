@@ -20,6 +20,8 @@ struct Rig {
     counters: [u8; 3],
     request: f64,
     set_speed_mps: f64,
+    /// Step with `command` + `complete` instead of `tick`.
+    split: bool,
 }
 
 fn rig() -> Rig {
@@ -51,6 +53,7 @@ fn rig_with(env: &[(&str, &str)]) -> Rig {
         counters: [0; 3],
         request: signals::request::NONE,
         set_speed_mps: 0.0,
+        split: false,
     }
 }
 
@@ -102,7 +105,16 @@ impl Rig {
                 &[("REQUEST", request), ("STRUCTURE", 1.0), ("SET_SPEED", set)],
             );
         }
-        let out = self.lp.tick(self.t_ns, LoopHealth::OK);
+        let out = if self.split {
+            // As the run-time thread does: the command first, the rest after it was sent.
+            let c = self.lp.command(self.t_ns, LoopHealth::OK);
+            let actuator = c.actuator;
+            let out = self.lp.complete(c);
+            assert_eq!(out.actuator, actuator, "complete() changed the command");
+            out
+        } else {
+            self.lp.tick(self.t_ns, LoopHealth::OK)
+        };
         self.t_ns += PERIOD_NS;
         self.k += 1;
         out
@@ -259,4 +271,33 @@ fn the_release_at_shutdown_stops_once_the_command_is_safe() {
         lp.tick(t_ns, LoopHealth::OK);
     });
     assert_eq!(ticks, 0, "ticked although the command was already safe");
+}
+
+// The run-time thread's split tick (command, send, complete) sends what `tick` sends, frame for
+// frame, through engaging, holding and a set-speed change: `complete` finishes the period
+// (the controller's update, the status frame) as `tick` does, and changes nothing already sent.
+#[test]
+fn the_split_tick_sends_what_tick_sends() {
+    let (mut whole, mut split) = (rig(), rig());
+    split.split = true;
+    whole.engage(22.0);
+    split.engage(22.0);
+    let mut throttles = Vec::new();
+    for k in 0..400 {
+        if k == 200 {
+            whole.set_speed_mps = 24.0;
+            split.set_speed_mps = 24.0;
+        }
+        let (a, b) = (whole.step(), split.step());
+        assert_eq!(a.actuator, b.actuator, "step {k}");
+        assert_eq!(a.status, b.status, "step {k}");
+        assert_eq!(b.safety.state, State::Active, "step {k}");
+        let (_, v) = split.decode(&b.actuator);
+        throttles.push(v.iter().find(|(n, _)| n == "THROTTLE_PCT").unwrap().1);
+    }
+    // The controller ran: its command moved.
+    let (lo, hi) = throttles
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), &t| (l.min(t), h.max(t)));
+    assert!(hi - lo > 1.0, "throttle {lo}..{hi}");
 }

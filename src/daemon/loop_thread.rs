@@ -1,6 +1,7 @@
 //! The control thread: the only thread that sends. Each tick it takes the received frames,
-//! runs one [`ControlLoop::tick`], sends ACTUATOR_CMD (and IMCD_STATUS) and feeds the
-//! watchdog's health.
+//! runs the first half of the control period ([`ControlLoop::command`]), sends ACTUATOR_CMD,
+//! then the second half ([`ControlLoop::complete`]: the controller's update, IMCD_STATUS when
+//! due), sends IMCD_STATUS and feeds the watchdog's health.
 //!
 //! - Timer trigger: absolute deadlines ([`Ticker`]).
 //! - Frame trigger: a tick per trigger frame (the speed source's), and at the latest at a
@@ -20,7 +21,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use crate::can::{BusTx, Received, SendOutcome};
+use crate::can::{BusTx, Frame, Received, SendOutcome};
 use crate::safety::BusHealth;
 
 use super::clock;
@@ -341,6 +342,15 @@ impl LoopState {
         self.queue_hw = frames.queue_high_water();
     }
 
+    /// Sends `f`; false (and counted) when it was not sent.
+    fn send<T: BusTx>(&mut self, tx: &T, f: &Frame) -> bool {
+        let sent = matches!(tx.try_send(f), Ok(SendOutcome::Sent));
+        if !sent {
+            self.send_drops += 1;
+        }
+        sent
+    }
+
     fn send_ok(&self) -> bool {
         self.unsent_ticks < self.send_fail_periods
     }
@@ -364,14 +374,13 @@ impl LoopState {
             bus: self.bus,
             send_ok: self.send_ok(),
         };
-        let out = lp.tick(now_ns, h);
-        let mut sent_any = false;
-        for f in std::iter::once(&out.actuator).chain(out.status.as_ref()) {
-            if matches!(tx.try_send(f), Ok(SendOutcome::Sent)) {
-                sent_any = true;
-            } else {
-                self.send_drops += 1;
-            }
+        // The command goes out before the rest of the tick (the controller's state update,
+        // the status frame) is done.
+        let cmd = lp.command(now_ns, h);
+        let mut sent_any = self.send(tx, &cmd.actuator);
+        let out = lp.complete(cmd);
+        if let Some(f) = &out.status {
+            sent_any |= self.send(tx, f);
         }
         let was_ok = self.send_ok();
         self.unsent_ticks = if sent_any {
