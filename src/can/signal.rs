@@ -276,7 +276,7 @@ impl SignalCodec {
     /// Reads the raw bits from a whole 64-byte payload buffer (bytes past the frame's length
     /// are never part of the field: any value there is masked off). Same result as
     /// [`Self::extract`] on the frame's bytes.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn extract_padded(&self, buf: &[u8; PADDED]) -> u64 {
         let l = self.layout;
         match l.word_shift {
@@ -296,7 +296,7 @@ impl SignalCodec {
 
     /// Writes raw bits into a whole 64-byte payload buffer, leaving every other bit as it was.
     /// Same result as [`Self::insert`] on the frame's bytes.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn insert_padded(&self, buf: &mut [u8; PADDED], raw: u64) {
         let l = self.layout;
         match l.word_shift {
@@ -456,7 +456,7 @@ impl SignalCodec {
             }
             ValueKind::Float64 => Ok(scaled.to_bits()),
             ValueKind::Unsigned | ValueKind::Signed => {
-                let r = scaled.round();
+                let r = round_half_away(scaled);
                 let (lo, hi) = self.raw_limits();
                 if !(r >= lo && r <= hi) {
                     return Err(RawError::NotRepresentable);
@@ -469,6 +469,27 @@ impl SignalCodec {
                 Ok(raw & mask(self.size))
             }
         }
+    }
+}
+
+/// `x.round()` (halves away from zero) without the library call, which costs more than the
+/// rest of packing a signal: below 2^52 the integer part is exact as an i64 and the fraction
+/// `x - trunc(x)` is exact too, so comparing it with 0.5 decides as `round` does; from 2^52 on
+/// every f64 is an integer already. NaN and infinities are refused before this is reached.
+#[inline]
+fn round_half_away(x: f64) -> f64 {
+    const EXACT: f64 = 4_503_599_627_370_496.0; // 2^52
+    if !(x.abs() < EXACT) {
+        return x;
+    }
+    let t = x as i64 as f64;
+    let f = x - t;
+    if f >= 0.5 {
+        t + 1.0
+    } else if f <= -0.5 {
+        t - 1.0
+    } else {
+        t
     }
 }
 
@@ -648,6 +669,51 @@ mod tests {
         // Most layouts take the word path; the rest (more than 8 bytes, or near byte 63)
         // the byte loop.
         assert!(words > 30_000, "{words} layouts on the word path");
+    }
+
+    // The library's round is the reference: halves, their neighbours, negatives, signed
+    // zeros, the 2^52 edge and a spread of magnitudes.
+    #[test]
+    fn round_half_away_is_round() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            0.49999999999999994,
+        ];
+        xs.extend([
+            -0.49999999999999994,
+            4503599627370495.5,
+            -4503599627370495.5,
+        ]);
+        xs.extend([
+            4503599627370496.0,
+            9007199254740993.0,
+            1e300,
+            -1e300,
+            f64::MIN_POSITIVE,
+        ]);
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        for _ in 0..200_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let mag = 10f64.powi((state % 19) as i32 - 3);
+            let x = ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * mag;
+            xs.extend([x, x.trunc() + 0.5, x.trunc() - 0.5]);
+        }
+        for x in xs {
+            let (a, b) = (round_half_away(x), x.round());
+            assert!(
+                a == b && a.is_sign_negative() == b.is_sign_negative() || a == 0.0 && b == 0.0,
+                "{x:e}: {a} vs {b}"
+            );
+        }
     }
 
     #[test]

@@ -86,7 +86,10 @@ mod tests {
                         assert!(latest_end(b, tick) <= left, "{tick:?} {left:?}: {b:?}");
                         // Whole ticks, so the kernel's rounding adds nothing.
                         assert_eq!(b.as_nanos() % tick.as_nanos(), 0);
-                        assert!(latest_end(b + tick, tick) > left, "{tick:?} {left:?}: {b:?}");
+                        assert!(
+                            latest_end(b + tick, tick) > left,
+                            "{tick:?} {left:?}: {b:?}"
+                        );
                     }
                     None => assert!(latest_end(tick, tick) > left, "{tick:?} {left:?}"),
                 }
