@@ -22,8 +22,8 @@
 //! # On the `socketcan` crate
 //!
 //! The socket is the crate's [`CanFdSocket`]: filters, error mask, FD frames and timestamps
-//! are set through its [`SocketOptions`](socketcan::SocketOptions), frames are sent with
-//! `write_frame` and received with `read_frame_with_timestamps`, error frames are decoded by
+//! are set through its [`SocketOptions`](socketcan::SocketOptions), frames are received with
+//! `read_frame_with_timestamps` (the async receive; the blocking one is below), error frames are decoded by
 //! its [`CanError`](socketcan::CanError) (one cause per class bit, controller status as
 //! [`ControllerProblems`](socketcan::errors::ControllerProblems)) and mapped to the
 //! transport-neutral [`ErrorReport`](crate::can::bus::ErrorReport) in [`wire`]. What stays
@@ -42,6 +42,10 @@
 //!   `RestrictAddressFamilies=AF_CAN AF_UNIX` forbids.
 //! - **The bus-state machine** (warning, passive, bus-off, restarted; changes only): the crate
 //!   decodes one frame, it keeps no state.
+//! - **The send**: `send(MSG_DONTWAIT)` (socket2's safe `send_with_flags`) of the kernel's
+//!   frame bytes, built in [`wire::kernel_bytes`]. The crate's `write_frame` relies on the
+//!   descriptor's `O_NONBLOCK`, which the blocking receive clears; a send must never block
+//!   the control thread (a full queue is a dropped frame).
 //!
 //! # Drop counter
 //!
@@ -64,17 +68,22 @@
 //!
 //! # Blocking receive (frame-triggered daemon)
 //!
-//! [`BlockingRx`](crate::can::BlockingRx) waits with `ppoll` and reads with one
-//! `recvmmsg(MSG_DONTWAIT)` of up to [`sys::BATCH`] datagrams, parsing `SO_TIMESTAMPNS` itself
-//! (the crate reads one frame per call): a wake-up then costs one read, and a short batch says
-//! the queue is empty. Measured in the icount VM it took the frame-to-command latency p50 from
-//! 25 to 24 us and the syscalls per trigger frame from 5 to 3 (BENCHMARKS.md).
+//! [`BlockingRx`](crate::can::BlockingRx) reads with one `recvmmsg` of up to [`sys::BATCH`]
+//! datagrams, parsing `SO_TIMESTAMPNS` itself (the crate reads one frame per call), so a short
+//! batch says the queue is empty. First version: `ppoll`, then `recvmmsg(MSG_DONTWAIT)`; in
+//! the icount VM it took the frame-to-command latency p50 from 25 to 24 us and the syscalls
+//! per trigger frame from 5 to 3. Now the wait itself is the read while it can be: a blocking
+//! `recvmmsg(MSG_WAITFORONE)` under an `SO_RCVTIMEO` that surely ends before the deadline
+//! ([`coarse_wait`]: the timeout counts in kernel ticks), `ppoll` for the remainder, so a
+//! trigger frame costs one system call in and one out: 2 per trigger (BENCHMARKS.md).
 //!
 //! `unsafe` blocks in this module: 14 before the move to the crate (`sys.rs` 13: socket,
 //! setsockopt, bind, recvmsg and its control messages, send, if_nametoindex, ioctl; `rx.rs`
 //! 1), 2 after (the `AsyncFd` registration in `rx.rs`, whose contract is I/O safety of the
 //! shared descriptor; the `SIOCGIFFLAGS` ioctl in `sys.rs`), 9 with the blocking receive
-//! (`ppoll`, `recvmmsg` and its buffers and control messages in `sys.rs`). Counted with
+//! (`ppoll`, `recvmmsg` and its buffers and control messages in `sys.rs`); still 9 with the
+//! blocking read and the `MSG_DONTWAIT` send (both through safe calls: `recvmmsg`'s flags,
+//! socket2's `send_with_flags`, `set_read_timeout`, `set_nonblocking`). Counted with
 //! `grep -o 'unsafe [{]' src/can/socketcan/*.rs`.
 
 mod coarse_wait;
