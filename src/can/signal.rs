@@ -479,7 +479,8 @@ impl SignalCodec {
 #[inline]
 fn round_half_away(x: f64) -> f64 {
     const EXACT: f64 = 4_503_599_627_370_496.0; // 2^52
-    if !(x.abs() < EXACT) {
+                                                // NaN never gets here (to_raw refuses it first); it would come back unchanged.
+    if x.is_nan() || x.abs() >= EXACT {
         return x;
     }
     let t = x as i64 as f64;

@@ -47,18 +47,16 @@ fn plant_closes_the_loop_on_vcan0() {
     // emulator has exited and 200 ms more (its start-up in a loaded VM takes seconds, so a
     // fixed capture window cut off the end of its run; it catches up after a stall, so every
     // frame of its 3 s comes).
-    let (vd, cruise, status) = rt.block_on(async {
+    let (vd, cruise) = rt.block_on(async {
         let mut vd = Vec::new();
         let mut cruise = Vec::new();
         let start = Instant::now();
         let mut tick = tokio::time::interval(Duration::from_millis(10));
         let mut counter = 0u8;
-        let mut exited: Option<(Instant, std::process::ExitStatus)> = None;
+        let mut exited: Option<Instant> = None;
         loop {
-            if let Some((t, status)) = exited {
-                if t.elapsed() >= Duration::from_millis(200) {
-                    break (vd, cruise, status);
-                }
+            if exited.is_some_and(|t| t.elapsed() >= Duration::from_millis(200)) {
+                break (vd, cruise);
             }
             assert!(
                 start.elapsed() < Duration::from_secs(60),
@@ -68,10 +66,8 @@ fn plant_closes_the_loop_on_vcan0() {
                 _ = tick.tick() => {
                     tx.try_send(&actuator_cmd(&dbc, 10.0, 0.0, true, counter)).unwrap();
                     counter = (counter + 1) % 16;
-                    if exited.is_none() {
-                        if let Some(status) = child.try_wait().unwrap() {
-                            exited = Some((Instant::now(), status));
-                        }
+                    if exited.is_none() && child.try_wait().unwrap().is_some() {
+                        exited = Some(Instant::now());
                     }
                 }
                 ev = rx.recv() => {
@@ -86,6 +82,7 @@ fn plant_closes_the_loop_on_vcan0() {
             }
         }
     });
+    let status = child.wait().unwrap();
     assert!(status.success(), "imcd-plant exited with {status}");
     // 3 s at 100 Hz and 10 Hz (a frame more or less at the edges of the capture).
     assert!(
