@@ -72,7 +72,7 @@ want = ("FrameSource::wait_until", "BusInputs::on_frame", "MessageCodec::unpack"
         "ControlLoop::encode_actuator", "Envelope::step", "BusInputs::snapshot",
         "BusTx>::try_send", "SocketCanRx as imcd::can::bus::BlockingRx>::recv_timeout")
 calls, cost, pending = {}, {}, 0
-# --tree=caller: each function's line ("*") follows the lines of its callers ("<"), each with
+# --tree=caller: the line of each function ("*") follows the lines of its callers ("<"), each with
 # the number of calls from that caller.
 for line in sys.stdin:
     if not line.strip():
