@@ -17,7 +17,9 @@ what=${1:?usage: profile.sh variants|callgrind|imcd [FRAMES]}
 BIN=$(cargo metadata --no-deps --format-version 1 | sed -n 's/.*"target_directory":"\([^"]*\)".*/\1/p')/release
 WORK=$(mktemp -d "${TMPDIR:-/tmp}/latency-profile.XXXXXX")
 trap 'rm -rf "$WORK"' EXIT
-cargo build -q --release --bin imcd --example bench_latency_driver >&2
+# Two runs: built with the example, imcd would get the dev-dependencies' features (scripts/bench).
+cargo build -q --release --bin imcd >&2
+cargo build -q --release --example bench_latency_driver >&2
 export VCAN_VM_FORCE_VM=1
 case $what in
 variants)

@@ -35,7 +35,9 @@ done
 BIN=$(cargo metadata --no-deps --format-version 1 | sed -n 's/.*"target_directory":"\([^"]*\)".*/\1/p')/release
 EX=$BIN/examples
 log "building imcd and the examples bench_latency_driver, bench_echo_tokio (release)"
-cargo build -q --release --bin imcd --example bench_latency_driver --example bench_echo_tokio >&2
+# Two runs: built with the examples, imcd would get the dev-dependencies' features (scripts/bench).
+cargo build -q --release --bin imcd >&2
+cargo build -q --release --example bench_latency_driver --example bench_echo_tokio >&2
 WORK=$(mktemp -d "${TMPDIR:-/tmp}/bench-latency.XXXXXX")
 trap 'rm -rf "$WORK"' EXIT
 gcc -O2 -Wall -Wextra -o "$WORK/echo_c" bench/latency/echo.c
