@@ -442,3 +442,34 @@ fn multiplexed_fixture_decodes_only_the_selected_page() {
     assert_eq!(out[m.signal_index("A1").expect("A1")], -2.25);
     assert_eq!(out[m.signal_index("F1").expect("F1")], 1.5);
 }
+
+// A float signal that carries NaN or an infinity says nothing about the vehicle: the frame is
+// out of range even when the DBC declares no range ([0|0]), so the control loop never takes
+// it as a good value (validity judges out-of-range frames invalid).
+#[test]
+fn a_float_signal_carrying_nan_or_infinity_is_out_of_range() {
+    let dbc = imcd::can::Dbc::from_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/dbc/motorola_mux.dbc"
+    ))
+    .expect("fixture");
+    let m = dbc.message("MUXED").expect("m");
+    let f1 = m.signal_index("F1").expect("F1");
+    assert_eq!(m.signals()[f1].range(), None, "the fixture's F1 declares no range");
+    let good = dbc
+        .encode_named(
+            "MUXED",
+            &[("MUX", 1.0), ("COMMON", 7.0), ("A1", -2.25), ("B1", 9.0), ("F1", 1.5)],
+            0,
+        )
+        .expect("encode page 1");
+    let mut out = vec![0.0; m.signals().len()];
+    assert_eq!(m.unpack(&good, &mut out).unwrap().out_of_range, None);
+    for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        let mut f = good;
+        // F1 is 32|32@1-: bytes 4..8, little-endian.
+        f.data_mut()[4..8].copy_from_slice(&bad.to_bits().to_le_bytes());
+        let info = m.unpack(&f, &mut out).unwrap();
+        assert_eq!(info.out_of_range, Some(f1), "{bad}");
+    }
+}

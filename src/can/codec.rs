@@ -35,7 +35,8 @@ pub struct DecodeInfo {
     /// When the message has a CRC that does not match (only [`MessageCodec::unpack`] returns
     /// this; [`MessageCodec::decode`] turns it into [`DecodeError::Crc`]).
     pub crc_mismatch: Option<CrcMismatch>,
-    /// Index of the first signal whose decoded value lies outside its DBC range.
+    /// Index of the first signal whose decoded value lies outside its DBC range, or is not a
+    /// number at all (NaN or an infinity from a float signal, with or without a range).
     pub out_of_range: Option<usize>,
     /// The multiplexer switch's raw value, for multiplexed messages.
     pub multiplexor: Option<u64>,
@@ -391,7 +392,9 @@ impl MessageCodec {
                 }
             }
             let v = s.physical(s.extract_padded(buf));
-            if out_of_range.is_none() && !s.in_range(v) {
+            // NaN and the infinities (float signals) are out of range too, declared range or
+            // none: they are no reading.
+            if out_of_range.is_none() && !(v.is_finite() && s.in_range(v)) {
                 out_of_range = Some(i);
             }
             *slot = v;
