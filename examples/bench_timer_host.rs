@@ -11,6 +11,13 @@
 //! from /proc/self/task), the process's VmHWM (the emulator's memory included: an upper bound
 //! for the daemon), and the heap allocations counted by a global allocator wrapper while the
 //! loop runs (after a warm-up), on the loop thread and on the daemon's other threads.
+//!
+//! With `--floor BARE_LOOP --floor-out FILE` it also runs the floor (bench/timer/bare_loop.c) at
+//! the loop's phase: the disturbances of a wake-up are phase-locked (the emulator's step, the
+//! VM's QEMU), so a floor at another phase of the period sees other interference. The phase is
+//! taken from the first ACTUATOR_CMD send stamps (the in-memory bus stamps at send: deadline +
+//! lateness + compute), the floor ticking a margin before the earliest of them; it runs from
+//! then to the end of the loop and writes its JSON line to FILE.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -105,14 +112,53 @@ struct PlantInbox {
     clock: MonotonicClock,
     actuator_id: u32,
     counted_cmds: Arc<AtomicU64>,
+    first_cmds: Arc<CmdStamps>,
+}
+
+/// The send stamps (CLOCK_MONOTONIC, ns) of the first ACTUATOR_CMD frames, for the floor's phase.
+struct CmdStamps {
+    t_ns: [AtomicU64; CMD_STAMPS],
+    n: AtomicU64,
+}
+const CMD_STAMPS: usize = 20;
+
+impl CmdStamps {
+    fn record(&self, t_ns: u64) {
+        let i = self.n.load(Ordering::Relaxed) as usize;
+        if i < CMD_STAMPS {
+            self.t_ns[i].store(t_ns, Ordering::Relaxed);
+            self.n.store(i as u64 + 1, Ordering::Release);
+        }
+    }
+
+    /// The earliest phase (mod `period_ns`) among the stamps, taken around the first one's
+    /// (they may straddle the wrap); `None` until all are in.
+    fn earliest_phase_ns(&self, period_ns: u64) -> Option<u64> {
+        if self.n.load(Ordering::Acquire) < CMD_STAMPS as u64 {
+            return None;
+        }
+        let p = period_ns as i64;
+        let ph: Vec<i64> = self.t_ns.iter().map(|t| (t.load(Ordering::Relaxed) % period_ns) as i64).collect();
+        let off = ph
+            .iter()
+            .map(|x| {
+                let o = (x - ph[0]).rem_euclid(p);
+                if o > p / 2 { o - p } else { o }
+            })
+            .min()?;
+        Some((ph[0] + off).rem_euclid(p) as u64)
+    }
 }
 
 impl Inbox for PlantInbox {
     fn drain(&mut self, sink: &mut dyn FnMut(u64, Frame)) {
         while let Some(ev) = self.rx.try_recv() {
             if let BusEvent::Frame(r) = ev {
-                if r.frame.id() == self.actuator_id && COUNTING.load(Ordering::Relaxed) {
-                    self.counted_cmds.fetch_add(1, Ordering::Relaxed);
+                if r.frame.id() == self.actuator_id {
+                    self.first_cmds.record(r.t_ns);
+                    if COUNTING.load(Ordering::Relaxed) {
+                        self.counted_cmds.fetch_add(1, Ordering::Relaxed);
+                    }
                 }
                 sink(self.clock.now_ns(), r.frame);
             }
@@ -123,25 +169,38 @@ impl Inbox for PlantInbox {
 struct Args {
     rate_hz: f64,
     duration_s: f64,
+    /// bare_loop's path and where its JSON line goes.
+    floor: Option<(PathBuf, PathBuf)>,
 }
 
 fn args() -> anyhow::Result<Args> {
     let mut a = Args {
         rate_hz: 100.0,
         duration_s: 60.0,
+        floor: None,
     };
+    let (mut floor, mut floor_out) = (None, None);
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
         let v = it.next().with_context(|| format!("{k} needs a value"))?;
-        let x: f64 = v
-            .parse()
-            .with_context(|| format!("{k} {v}: not a number"))?;
+        let num = || -> anyhow::Result<f64> {
+            v.parse().with_context(|| format!("{k} {v}: not a number"))
+        };
         match k.as_str() {
-            "--rate-hz" => a.rate_hz = x,
-            "--duration-s" => a.duration_s = x,
-            _ => bail!("unknown argument {k} (--rate-hz HZ --duration-s S)"),
+            "--rate-hz" => a.rate_hz = num()?,
+            "--duration-s" => a.duration_s = num()?,
+            "--floor" => floor = Some(PathBuf::from(&v)),
+            "--floor-out" => floor_out = Some(PathBuf::from(&v)),
+            _ => bail!(
+                "unknown argument {k} (--rate-hz HZ --duration-s S [--floor BARE_LOOP --floor-out FILE])"
+            ),
         }
     }
+    a.floor = match (floor, floor_out) {
+        (Some(f), Some(o)) => Some((f, o)),
+        (None, None) => None,
+        _ => bail!("--floor and --floor-out go together"),
+    };
     if a.duration_s.is_nan() || a.duration_s < 2.0 {
         bail!("--duration-s must be at least 2");
     }
@@ -242,8 +301,12 @@ fn bench() -> anyhow::Result<()> {
         })
         .split();
     let counted_cmds = Arc::new(AtomicU64::new(0));
+    let first_cmds = Arc::new(CmdStamps {
+        t_ns: std::array::from_fn(|_| AtomicU64::new(0)),
+        n: AtomicU64::new(0),
+    });
     let plant_stop = Arc::new(AtomicBool::new(false));
-    let (ps, cc) = (plant_stop.clone(), counted_cmds.clone());
+    let (ps, cc, fc) = (plant_stop.clone(), counted_cmds.clone(), first_cmds.clone());
     let plant_thread = std::thread::Builder::new()
         .name(PLANT_THREAD.into())
         .spawn(move || {
@@ -254,6 +317,7 @@ fn bench() -> anyhow::Result<()> {
                 clock,
                 actuator_id: act_id,
                 counted_cmds: cc,
+                first_cmds: fc,
             };
             let _ = clock.now_ns();
             runner::run(
@@ -281,6 +345,31 @@ fn bench() -> anyhow::Result<()> {
     });
 
     let t0 = Instant::now();
+    let period_ns = (1e9 / a.rate_hz).round() as u64;
+    let mut floor_child = None;
+    let mut phases = (None, None);
+    if let Some((bin, out)) = &a.floor {
+        let cmd_phase = loop {
+            if let Some(p) = first_cmds.earliest_phase_ns(period_ns) {
+                break p;
+            }
+            if t0.elapsed() > Duration::from_secs(10) {
+                bail!("no {CMD_STAMPS} ACTUATOR_CMD frames in 10 s: no phase for the floor");
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        };
+        // The earliest send is the deadline plus the best lateness and compute (tens of us
+        // here); the margin puts the floor's deadline before imcd's, so it never waits for it.
+        let margin_ns = period_ns / 50 + 100_000;
+        let floor_phase = (cmd_phase + period_ns - margin_ns % period_ns) % period_ns;
+        phases = (Some(cmd_phase), Some(floor_phase));
+        let child = std::process::Command::new(bin)
+            .args([period_ns.to_string(), "3600".into(), floor_phase.to_string()])
+            .stdout(std::fs::File::create(out).with_context(|| format!("{}", out.display()))?)
+            .spawn()
+            .with_context(|| format!("starting the floor {}", bin.display()))?;
+        floor_child = Some(child);
+    }
     let warmup = Duration::from_secs_f64((a.duration_s / 10.0).clamp(1.0, 5.0));
     std::thread::sleep(warmup);
     LOOP_TID.store(
@@ -300,6 +389,14 @@ fn bench() -> anyhow::Result<()> {
     let cpu1 = cpu_ticks_except(PLANT_THREAD)?;
     let hwm_kib = status_kib("VmHWM:").context("no VmHWM in /proc/self/status")?;
     stop.store(true, Ordering::Release);
+    if let Some(mut child) = floor_child {
+        // SAFETY: kill takes a pid and a signal number; the child is ours and not yet reaped.
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+        let st = child.wait().context("waiting for the floor")?;
+        if !st.success() {
+            bail!("the floor exited with {st}");
+        }
+    }
     let report = daemon
         .join()
         .map_err(|_| anyhow::anyhow!("the daemon thread panicked"))??;
@@ -332,6 +429,8 @@ fn bench() -> anyhow::Result<()> {
         "ticks_counted": counted_cmds.load(Ordering::Relaxed),
         "plant_late_wakeups": plant_run.late_wakeups,
         "log_lines_dropped": logging::dropped_lines(),
+        "cmd_phase_ns": phases.0,
+        "floor_phase_ns": phases.1,
     });
     println!("{out}");
     if let Some(bt) = FIRST_LOOP_ALLOC.get() {

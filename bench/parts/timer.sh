@@ -11,11 +11,19 @@
 # - Floor: bench/timer/bare_loop.c, a bare clock_nanosleep(TIMER_ABSTIME) loop at the same rate,
 #   run AT THE SAME TIME as imcd in every phase (the host is shared and its load changes from
 #   minute to minute: one after the other would compare different loads; both loops are tiny
-#   next to what else runs, so they barely disturb each other).
+#   next to what else runs, so they barely disturb each other), and AT THE SAME PHASE: its
+#   deadlines period/50 (+ 100 us on the host) before imcd's. What delays a wake-up is
+#   phase-locked (the emulator's step, QEMU descheduled after the VM's busy moment), and two
+#   loops at different phases of the period measured p99s up to 2x apart (BENCHMARKS.md,
+#   "Timer lateness: profile"). BENCH_FLOOR_PHASE=free: the floor one period after its own
+#   start, as before (for comparison).
 # - The host phases run while the VM runs (the budget: 5 min full, 60 s quick); the VM's QEMU
 #   is part of the host load both the example and its floor see.
 # Full: 60 s per phase. --quick: 8 s per host phase, 6 s per VM phase at 100 Hz, 4 s at 1 kHz
 # (said in the JSON).
+# Experiment (not used by scripts/bench): BENCH_WAKE_LOG=1 preloads bench/timer/wake_log.so into
+# imcd, the emulator and the floor of every phase: per-wake-up records in timer-work/*.wake.PID
+# and timer-work/vm/*.wake.PID, read by bench/timer/wake_report.py.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 QUICK=0 OUT=""
@@ -48,10 +56,19 @@ T_BUILD=$(date +%s.%N)
 CARGO_TARGET_DIR=$TGT cargo build --release --quiet --bins --example bench_timer_host
 gcc -O2 -Wall -o "$WORK/tools/bare_loop" bench/timer/bare_loop.c -lm
 gcc -O2 -Wall -o "$WORK/tools/notify_exec" bench/timer/notify_exec.c
+PRE=()
+if [[ -n ${BENCH_WAKE_LOG:-} ]]; then
+    gcc -O2 -Wall -shared -fPIC -o "$WORK/tools/wake_log.so" bench/timer/wake_log.c -ldl
+    export BENCH_WAKE_SO=$WORK/tools/wake_log.so
+    PRE=(LD_PRELOAD="$BENCH_WAKE_SO")
+fi
 BUILD_S=$(awk -v a="$T_BUILD" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
 LOAD_BEFORE=$(cut -d' ' -f1-3 /proc/loadavg)
 
 log "VM phases: 100 Hz ${VM_S} s, 1 kHz ${VM_1K_S} s, 100 Hz under load ${VM_S} s"
+# BENCH_FREE_FLOOR=1 (experiment): a second floor at its own phase, as before, beside the one at
+# imcd's phase: timer-work/NAME.free.json on the host, timer-work/vm/NAME.floor1.json in the VM.
+[[ -z ${BENCH_FREE_FLOOR:-} ]] || export BENCH_PHASED_FLOORS=free
 scripts/vcan-vm -w "$WORK/vm" -t 600 -- bench/timer/vm.sh "$WORK/vm" "$BIN" "$WORK/tools" \
     "$VM_S" "$VM_1K_S" "$VM_S" >"$WORK/vm.txt" 2>&1 &
 VM_PID=$!
@@ -60,10 +77,24 @@ host_phase() { # host_phase NAME RATE_HZ [VAR=VALUE...]
     local name=$1 rate=$2
     shift 2
     log "host $name: imcd (example) and the bare loop at $rate Hz for $HOST_S s, at the same time"
-    env "$@" "$BIN/examples/bench_timer_host" --rate-hz "$rate" --duration-s "$HOST_S" \
-        >"$WORK/$name.json" 2>"$WORK/$name.log" &
+    if [[ ${BENCH_FLOOR_PHASE:-imcd} == imcd ]]; then
+        # The example starts the floor at its loop's phase (see its doc comment).
+        env "${PRE[@]}" WAKE_LOG="$WORK/$name.wake" "$@" "$BIN/examples/bench_timer_host" --rate-hz "$rate" \
+            --duration-s "$HOST_S" --floor "$WORK/tools/bare_loop" --floor-out "$WORK/$name.bare.json" \
+            >"$WORK/$name.json" 2>"$WORK/$name.log" &
+        local ex=$!
+        if [[ -n ${BENCH_FREE_FLOOR:-} ]]; then
+            env "${PRE[@]}" WAKE_LOG="$WORK/$name.wake" "$WORK/tools/bare_loop" $((1000000000 / rate)) \
+                "$HOST_S" >"$WORK/$name.free.json"
+        fi
+        wait "$ex" || { echo "timer.sh: host $name failed:" >&2; tail -3 "$WORK/$name.log" >&2; return 1; }
+        return 0
+    fi
+    env "${PRE[@]}" WAKE_LOG="$WORK/$name.wake" "$@" "$BIN/examples/bench_timer_host" --rate-hz "$rate" \
+        --duration-s "$HOST_S" >"$WORK/$name.json" 2>"$WORK/$name.log" &
     local ex=$!
-    "$WORK/tools/bare_loop" $((1000000000 / rate)) "$HOST_S" >"$WORK/$name.bare.json"
+    env "${PRE[@]}" WAKE_LOG="$WORK/$name.wake" "$WORK/tools/bare_loop" $((1000000000 / rate)) "$HOST_S" \
+        >"$WORK/$name.bare.json"
     wait "$ex" || { echo "timer.sh: host $name failed:" >&2; tail -3 "$WORK/$name.log" >&2; return 1; }
 }
 rc=0
@@ -153,7 +184,13 @@ env = {
     "durations": f"host {host_s} s per phase; VM {vm_s} s at 100 Hz (each), {vm_1k_s} s at 1 kHz, plus start and stop"
                  + (" (--quick: shorter than the 60 s of the issue)" if quick else ""),
     "floor": "bench/timer/bare_loop.c at the same rate, run at the same time as imcd in each phase (shared host: "
-             "a run one after the other would see another load), from the example's start to its end on the host, from "
+             "a run one after the other would see another load), "
+             + ("at imcd's phase (interference is phase-locked): deadlines period/50 before imcd's loop deadline "
+                "(VM: read from the kernel's hrtimer of imcd-loop; host: period/50 + 100 us before the earliest of the "
+                "first 20 ACTUATOR_CMD send stamps); "
+                if os.environ.get("BENCH_FLOOR_PHASE", "imcd") == "imcd" else
+                "at its own phase (BENCH_FLOOR_PHASE=free: one period after its start); ")
+             + "from imcd's first commands to its end on the host, from "
              "imcd's first ACTUATOR_CMD to its SIGTERM in the VM; same skip rule as imcd's ticker",
     "schedule": "the host phases (100 Hz, then 1 kHz) run while the VM runs its three phases one after the other",
     "percentiles": "nearest rank ceil(q n); imcd's are its histogram's bucket upper edges (at most 12.5 % above the true value, "

@@ -1,9 +1,11 @@
-/* bare_loop PERIOD_NS MAX_DURATION_S: the floor of imcd's timer loop. A thread doing nothing but
+/* bare_loop PERIOD_NS MAX_DURATION_S [PHASE_NS]: the floor of imcd's timer loop. A thread doing nothing but
  * clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME) to absolute deadlines one period apart,
  * with imcd's skip rule (src/daemon/ticker.rs): a wake-up whole periods late skips those
  * deadlines and counts them as overruns; lateness is wake - deadline of the tick that runs.
  * Runs for MAX_DURATION_S or until SIGTERM/SIGINT, whichever comes first (so it can span exactly
- * the life of the loop it is the floor of). Prints one JSON line on stdout: exact nearest-rank percentiles (rank ceil(q n), as imcd's
+ * the life of the loop it is the floor of). With PHASE_NS, the deadlines are the times whose
+ * CLOCK_MONOTONIC value is PHASE_NS modulo PERIOD_NS (to place several floors at known phases of
+ * the period); without, one period after the start, as imcd's ticker. Prints one JSON line on stdout: exact nearest-rank percentiles (rank ceil(q n), as imcd's
  * histogram uses) of every tick's lateness, and the same percentiles rounded up to the upper
  * edge of imcd's log-linear bucket (src/daemon/histogram.rs: at most 12.5 % above), so both
  * ways of comparing are visible. */
@@ -57,8 +59,8 @@ static uint64_t rank_q(const uint64_t *s, size_t n, double q) {
 }
 
 int main(int argc, char **argv) {
-    if (argc != 3) {
-        fprintf(stderr, "usage: bare_loop PERIOD_NS MAX_DURATION_S\n");
+    if (argc != 3 && argc != 4) {
+        fprintf(stderr, "usage: bare_loop PERIOD_NS MAX_DURATION_S [PHASE_NS]\n");
         return 2;
     }
     char *end;
@@ -72,6 +74,14 @@ int main(int argc, char **argv) {
         fprintf(stderr, "bare_loop: bad duration %s\n", argv[2]);
         return 2;
     }
+    uint64_t phase = UINT64_MAX;
+    if (argc == 4) {
+        phase = strtoull(argv[3], &end, 10);
+        if (*end || phase >= period) {
+            fprintf(stderr, "bare_loop: bad phase %s (0 <= PHASE_NS < PERIOD_NS)\n", argv[3]);
+            return 2;
+        }
+    }
     size_t cap = (size_t)(dur * 1e9 / (double)period) + 2;
     uint64_t *lat = malloc(cap * sizeof *lat);
     if (!lat) {
@@ -84,6 +94,7 @@ int main(int argc, char **argv) {
     sigaction(SIGINT, &sa, NULL);
     uint64_t start = now_ns(), stop = start + (uint64_t)(dur * 1e9);
     uint64_t deadline = start + period, overruns = 0;
+    if (phase != UINT64_MAX) deadline = start - start % period + phase + period;
     size_t n = 0;
     while (deadline <= stop && n < cap) {
         sleep_until(deadline);

@@ -11,7 +11,11 @@
 # over the measuring window).
 # Experiments (not used by the part): VM_PHASES="vmload" runs only the phases named;
 # BENCH_FIFO=PRIO runs imcd's loop thread (loop.sched_fifo_priority) and the bare loop at
-# SCHED_FIFO PRIO.
+# SCHED_FIFO PRIO. BENCH_WAKE_SO=PATH preloads bench/timer/wake_log.so (built) into every process
+# of a phase, which leaves per-wake-up records in OUT/NAME.wake.PID (bench/timer/wake_report.py).
+# BENCH_PHASED_FLOORS="P1 P2 ..." runs, besides the floor, one more bare loop per phase Pk (ns:
+# deadlines at CLOCK_MONOTONIC = Pk modulo the period; "free": one period after its start, as the
+# floor was placed before it followed imcd's phase), results in OUT/NAME.floorK.json.
 set -euo pipefail
 OUT=$1 BIN=$2 TOOLS=$3 DUR_100=$4 DUR_1K=$5 DUR_LOAD=$6
 cd "$(dirname "$0")/../.."
@@ -47,9 +51,33 @@ has_key() { # has_key FILE KEY
     return 1
 }
 
+loop_deadline_phase() { # loop_deadline_phase PID PERIOD_NS: imcd-loop's deadline mod PERIOD_NS
+    local t=/sys/kernel/tracing tid="" d c line
+    for d in /proc/"$1"/task/*; do
+        read -r c <"$d/comm" && [[ $c == imcd-loop ]] && tid=${d##*/}
+    done
+    [[ -n $tid ]] || return 1
+    mountpoint -q "$t" || mount -t tracefs nodev "$t" || return 1
+    local ev=$t/events/timer/hrtimer_start
+    echo "common_pid == $tid" >"$ev/filter"
+    echo 1 >"$ev/enable"
+    local found=""
+    while read -r -t 5 line; do
+        if [[ $line == *"-$tid "*hrtimer_wakeup*softexpires=* && $line =~ softexpires=([0-9]+) ]]; then
+            found=${BASH_REMATCH[1]}
+            break
+        fi
+    done <"$t/trace_pipe"
+    echo 0 >"$ev/enable"
+    echo 0 >"$ev/filter"
+    [[ -n $found ]] || return 1
+    echo $((found % $2))
+}
+
 phase() { # phase NAME RATE_HZ DURATION_S LOAD(0|1)
     local name=$1 rate=$2 dur=$3 load=$4
     local stale=$((rate * 3 / 10)) loads=()
+    if [[ -n ${BENCH_WAKE_SO:-} ]]; then export LD_PRELOAD=$BENCH_WAKE_SO WAKE_LOG=$OUT/$name.wake; fi
     # The overrides of scripts/demo-bus (the VM stalls processes for up to ~160 ms): staleness
     # after 300 ms, a raised loop-health limit; JSON log lines, the loop timing line every 1 s.
     # mlockall stays as shipped (on), so the RSS figure is what a gateway sees.
@@ -80,9 +108,31 @@ phase() { # phase NAME RATE_HZ DURATION_S LOAD(0|1)
     # same stretch of time (imcd's last loop timing line is at most 1 s before its stop).
     local rt=()
     [[ -z ${BENCH_FIFO:-} ]] || rt=(chrt -f "$BENCH_FIFO")
-    "${rt[@]}" "$TOOLS/bare_loop" $((1000000000 / rate)) 3600 >"$OUT/$name.bare.json" &
+    # The floor ticks at imcd's phase, a margin (period / 50) before imcd's deadlines: what
+    # delays a wake-up here is phase-locked (the emulator's sensor step, imcd's receipt of it,
+    # QEMU descheduled on the host right after the VM's busiest moment), so a floor at another
+    # phase of the period sees other interference (BENCHMARKS.md, "Timer lateness: profile").
+    # The margin keeps the floor clear of imcd's compute: it wakes first. imcd's deadline is
+    # read exactly from the kernel: the next hrtimer its loop thread arms (ftrace).
+    local period=$((1000000000 / rate)) imcd_phase="" floor_phase=()
+    if [[ ${BENCH_FLOOR_PHASE:-imcd} == imcd ]]; then
+        imcd_phase=$(loop_deadline_phase "$imcd" "$period") || {
+            echo "vm.sh: $name: could not read imcd's loop deadline" >&2
+            return 1
+        }
+        floor_phase=($(((imcd_phase - period / 50 + period) % period)))
+    fi
+    "${rt[@]}" "$TOOLS/bare_loop" "$period" 3600 "${floor_phase[@]}" >"$OUT/$name.bare.json" &
     local bare=$!
     PIDS+=("$bare")
+    local extra=() k=0 ph
+    for ph in ${BENCH_PHASED_FLOORS:-}; do
+        k=$((k + 1))
+        [[ $ph == free ]] && ph=() || ph=("$ph")
+        "${rt[@]}" "$TOOLS/bare_loop" "$period" 3600 "${ph[@]}" >"$OUT/$name.floor$k.json" &
+        extra+=($!)
+    done
+    PIDS+=("${extra[@]}")
     "$BIN/imcd-plant" --scenario scenarios/thesis.toml --interface vcan0 \
         2>"$OUT/$name.plant.log" &
     local plant=$!
@@ -111,10 +161,10 @@ phase() { # phase NAME RATE_HZ DURATION_S LOAD(0|1)
         kill "${loads[@]}" 2>/dev/null || true
         wait "${loads[@]}" 2>/dev/null || true
     fi
-    kill -TERM "$imcd" "$bare"
+    kill -TERM "$imcd" "$bare" "${extra[@]}"
     local rc=0
     wait "$launcher" || rc=$?
-    wait "$bare" || rc=1
+    wait "$bare" "${extra[@]}" || rc=1
     kill -TERM "$plant" 2>/dev/null || true
     wait "$plant" 2>/dev/null || true
     {
@@ -125,6 +175,8 @@ phase() { # phase NAME RATE_HZ DURATION_S LOAD(0|1)
         echo "imcd_hwm_kib $hi"
         echo "plant_hwm_kib $hp"
         echo "imcd_exit $rc"
+        [[ -z $imcd_phase ]] || echo "imcd_phase_ns $imcd_phase"
+        [[ -z $imcd_phase ]] || echo "floor_phase_ns ${floor_phase[0]}"
     } >"$OUT/$name.proc"
     uptime_of u1
     echo "[vm.sh] $name done (imcd exit $rc) at uptime $u1 s" >&2
