@@ -16,7 +16,7 @@
 //! the loop's phase: the disturbances of a wake-up are phase-locked (the emulator's step, the
 //! VM's QEMU), so a floor at another phase of the period sees other interference. The phase is
 //! taken from the first ACTUATOR_CMD send stamps (the in-memory bus stamps at send: deadline +
-//! lateness + compute), the floor ticking a margin before the earliest of them; it runs from
+//! lateness + compute), the floor ticking 100 us before the earliest of them; it runs from
 //! then to the end of the loop and writes its JSON line to FILE.
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -138,12 +138,20 @@ impl CmdStamps {
             return None;
         }
         let p = period_ns as i64;
-        let ph: Vec<i64> = self.t_ns.iter().map(|t| (t.load(Ordering::Relaxed) % period_ns) as i64).collect();
+        let ph: Vec<i64> = self
+            .t_ns
+            .iter()
+            .map(|t| (t.load(Ordering::Relaxed) % period_ns) as i64)
+            .collect();
         let off = ph
             .iter()
             .map(|x| {
                 let o = (x - ph[0]).rem_euclid(p);
-                if o > p / 2 { o - p } else { o }
+                if o > p / 2 {
+                    o - p
+                } else {
+                    o
+                }
             })
             .min()?;
         Some((ph[0] + off).rem_euclid(p) as u64)
@@ -358,13 +366,18 @@ fn bench() -> anyhow::Result<()> {
             }
             std::thread::sleep(Duration::from_millis(2));
         };
-        // The earliest send is the deadline plus the best lateness and compute (tens of us
-        // here); the margin puts the floor's deadline before imcd's, so it never waits for it.
-        let margin_ns = period_ns / 50 + 100_000;
-        let floor_phase = (cmd_phase + period_ns - margin_ns % period_ns) % period_ns;
+        // The earliest send is the deadline plus the best lateness and compute (37-90 us
+        // measured here): 100 us before it puts the floor's deadline just before imcd's, so it
+        // never waits for imcd's compute, and a stall delaying both adds little to it.
+        let margin_ns = 100_000 % period_ns;
+        let floor_phase = (cmd_phase + period_ns - margin_ns) % period_ns;
         phases = (Some(cmd_phase), Some(floor_phase));
         let child = std::process::Command::new(bin)
-            .args([period_ns.to_string(), "3600".into(), floor_phase.to_string()])
+            .args([
+                period_ns.to_string(),
+                "3600".into(),
+                floor_phase.to_string(),
+            ])
             .stdout(std::fs::File::create(out).with_context(|| format!("{}", out.display()))?)
             .spawn()
             .with_context(|| format!("starting the floor {}", bin.display()))?;

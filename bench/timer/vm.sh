@@ -108,19 +108,20 @@ phase() { # phase NAME RATE_HZ DURATION_S LOAD(0|1)
     # same stretch of time (imcd's last loop timing line is at most 1 s before its stop).
     local rt=()
     [[ -z ${BENCH_FIFO:-} ]] || rt=(chrt -f "$BENCH_FIFO")
-    # The floor ticks at imcd's phase, a margin (period / 50) before imcd's deadlines: what
+    # The floor ticks at imcd's phase, 50 us (the timer slack) before imcd's deadlines: what
     # delays a wake-up here is phase-locked (the emulator's sensor step, imcd's receipt of it,
     # QEMU descheduled on the host right after the VM's busiest moment), so a floor at another
     # phase of the period sees other interference (BENCHMARKS.md, "Timer lateness: profile").
-    # The margin keeps the floor clear of imcd's compute: it wakes first. imcd's deadline is
-    # read exactly from the kernel: the next hrtimer its loop thread arms (ftrace).
+    # The margin makes the floor's timer due first, so it never waits for imcd's compute, and
+    # is small, so a stall that delays both adds little to the floor's lateness. imcd's
+    # deadline is read exactly from the kernel: the next hrtimer its loop thread arms (ftrace).
     local period=$((1000000000 / rate)) imcd_phase="" floor_phase=()
     if [[ ${BENCH_FLOOR_PHASE:-imcd} == imcd ]]; then
         imcd_phase=$(loop_deadline_phase "$imcd" "$period") || {
             echo "vm.sh: $name: could not read imcd's loop deadline" >&2
             return 1
         }
-        floor_phase=($(((imcd_phase - period / 50 + period) % period)))
+        floor_phase=($(((imcd_phase - 50000 + period) % period)))
     fi
     "${rt[@]}" "$TOOLS/bare_loop" "$period" 3600 "${floor_phase[@]}" >"$OUT/$name.bare.json" &
     local bare=$!
