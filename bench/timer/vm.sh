@@ -58,7 +58,8 @@ loop_deadline_phase() { # loop_deadline_phase PID PERIOD_NS: imcd-loop's deadlin
     done
     [[ -n $tid ]] || return 1
     mountpoint -q "$t" || mount -t tracefs nodev "$t" || return 1
-    local ev=$t/events/timer/hrtimer_start
+    local ev=$t/events/timer/hrtimer_start was
+    read -r was <"$ev/enable" # bench/timer/trace_vm.sh records it already: leave it on
     echo "common_pid == $tid" >"$ev/filter"
     echo 1 >"$ev/enable"
     local found=""
@@ -68,8 +69,8 @@ loop_deadline_phase() { # loop_deadline_phase PID PERIOD_NS: imcd-loop's deadlin
             break
         fi
     done <"$t/trace_pipe"
-    echo 0 >"$ev/enable"
     echo 0 >"$ev/filter"
+    echo "${was:0:1}" >"$ev/enable"
     [[ -n $found ]] || return 1
     echo $((found % $2))
 }

@@ -1,13 +1,17 @@
 #!/usr/bin/env python3
-"""bench/timer/wake_report.py PERIOD_NS FILE... : reads the per-wake-up records of
-bench/timer/wake_log.so ("tid comm deadline_ns wake_ns" lines, one file per process) and prints,
-for imcd's loop thread (imcd-loop) and the floor (bare_loop):
-  - lateness percentiles (wake - deadline with the ticker's skip rule), exact;
-  - each periodic thread's deadline phase within the period (deadline mod period);
-  - for the wake-ups of one at or above its p99: how many the other saw too (the other had a
-    deadline inside [deadline, wake] of this one and woke at least half as late) - a stall of
-    the whole machine - and how many were this thread's alone; for those alone, where the
-    emulator's (bench-plant / imcd-plant) last wake-up fell, relative to this deadline."""
+"""bench/timer/wake_report.py PERIOD_NS FILE...: reads the per-wake-up records of
+bench/timer/wake_log.so ("tid comm deadline_ns wake_ns" lines, one file per process: FILE.PID)
+and prints, for imcd's loop thread (imcd-loop), every floor (bare_loop, one per process) and the
+emulator's loop (imcd-plant in the VM, bench-plant on the host), over the stretch all of them ran:
+  - the deadline phase (deadline modulo the period, median) and the lateness (wake - deadline,
+    the ticker's skip rule: whole periods late are skipped ticks) p50 / p99 / share above 0.5, 1
+    and 2 ms, exact;
+  - skipped ticks split into "wake" (woke whole periods late) and "step" (the next deadline asked
+    for is further than one period: the step, or for the floor the stretch between its two clock
+    reads, ran past the next deadline);
+  - for imcd and the floor just before its phase: of the ticks both woke more than 300 us late,
+    how many the floor woke first (it then never waited for imcd's compute).
+Usage as in BENCHMARKS.md, "Timer lateness: profile"."""
 import bisect
 import math
 import sys
@@ -20,75 +24,60 @@ def pct(xs, q):
 
 
 def main():
+    if len(sys.argv) < 3:
+        sys.exit("usage: wake_report.py PERIOD_NS FILE...")
     period = int(sys.argv[1])
-    threads = defaultdict(list)  # (pid-file, tid, comm) -> [(deadline, wake)]
+    loops = {}
     for path in sys.argv[2:]:
+        per = defaultdict(list)
         with open(path) as f:
             for line in f:
                 tid, comm, d, w = line.split()
-                threads[(comm, int(tid))].append((int(d), int(w)))
-    by_comm = defaultdict(list)
-    for (comm, tid), recs in threads.items():
-        by_comm[comm].append(recs)
+                per[(comm, int(tid))].append((int(d), int(w)))
+        for (comm, tid), r in per.items():
+            if comm in ("imcd-loop", "bare_loop", "imcd-plant", "bench-plant") and len(r) > 100:
+                loops[f"{comm}:{tid}"] = r
+    if not loops:
+        sys.exit("wake_report.py: no periodic thread in the records")
+    t0 = max(r[0][0] for r in loops.values())
+    t1 = min(r[-1][0] for r in loops.values())
+    print(f"common stretch {(t1 - t0) / 1e9:.1f} s, period {period / 1e6:g} ms")
 
-    def ticks_of(comm):
-        # The thread with most records of that name.
-        recs = max(by_comm.get(comm, [[]]), key=len)
-        out = []
-        for d, w in recs:
-            late = w - d if w > d else 0
-            skipped = late // period
-            out.append((d + skipped * period, w, late - skipped * period))
-        return out
+    def lateness(d, w):
+        late = max(0, w - d)
+        return late - late // period * period
 
-    loops = {c: ticks_of(c) for c in ("imcd-loop", "bare_loop")}
-    plant_name = "bench-plant" if "bench-plant" in by_comm else "imcd-plant"
-    plant = sorted(w for d, w in max(by_comm.get(plant_name, [[]]), key=len))
-    plant_dl = sorted(d for d, w in max(by_comm.get(plant_name, [[]]), key=len))
-    # Common window: from the later start to the earlier end of the two loops.
-    t0 = max(t[0][0] for t in loops.values() if t)
-    t1 = min(t[-1][0] for t in loops.values() if t)
-    for c in loops:
-        loops[c] = [x for x in loops[c] if t0 <= x[0] <= t1]
-    print(f"common window {(t1 - t0) / 1e9:.1f} s, period {period / 1e6:g} ms")
-    for c, t in loops.items():
-        lat = [x[2] for x in t]
-        ph = pct([x[0] % period for x in t], 0.5)
-        print(f"  {c:10s} n {len(t):6d}  p50 {pct(lat, .5) / 1e3:7.1f}  p90 {pct(lat, .9) / 1e3:7.1f}  p99 {pct(lat, .99) / 1e3:7.1f}"
-              f"  p99.9 {pct(lat, .999) / 1e3:8.1f}  max {max(lat) / 1e3:8.1f} us   deadline phase {ph / 1e3:7.1f} us")
-    if plant_dl:
-        phs = [d % period for d in plant_dl]
-        print(f"  {plant_name:10s} wake-ups {len(plant)}  deadline phases (mod period) p10 {pct(phs, .1) / 1e3:.1f} p50 {pct(phs, .5) / 1e3:.1f} p90 {pct(phs, .9) / 1e3:.1f} us")
-    names = list(loops)
-    for a, b in [(names[0], names[1]), (names[1], names[0])]:
-        A, B = loops[a], loops[b]
-        p99 = pct([x[2] for x in A], 0.99)
-        bd = [x[0] for x in B]
-        shared = alone = unknown = 0
-        plant_gap = []
-        for d, w, late in A:
-            if late < p99:
+    phase = {}
+    for k, r in sorted(loops.items()):
+        inw = [(d, w) for d, w in r if t0 <= d <= t1]
+        lat = [lateness(d, w) for d, w in inw]
+        phase[k] = pct([d % period for d, w in inw], 0.5)
+        wake_skips = step_skips = 0
+        for (d, w), (d2, _) in zip(inw, inw[1:]):
+            wk = max(0, w - d) // period
+            wake_skips += wk
+            step_skips += (d2 - d) // period - 1 - wk
+        share = " ".join(f">{t:g}ms {sum(x > t * 1e6 for x in lat) / len(lat) * 100:5.2f}%" for t in (0.5, 1, 2))
+        print(f"  {k:18s} n {len(inw):6d}  phase {phase[k] / 1e3:7.1f}  p50 {pct(lat, .5) / 1e3:7.1f}  "
+              f"p99 {pct(lat, .99) / 1e3:7.1f} us  {share}  skipped: wake {wake_skips}, step {step_skips}")
+    imcd = [k for k in loops if k.startswith("imcd-loop")]
+    floors = [k for k in loops if k.startswith("bare_loop")]
+    if imcd and floors:
+        i = imcd[0]
+        f = min(floors, key=lambda k: (phase[i] - phase[k]) % period)
+        fl = loops[f]
+        fd = [d for d, w in fl]
+        both = first = 0
+        for d, w in loops[i]:
+            j = bisect.bisect_right(fd, d) - 1
+            if j < 0 or d - fd[j] > period // 2:
                 continue
-            i = bisect.bisect_left(bd, d)
-            hit = None
-            while i < len(B) and B[i][0] <= w:
-                hit = B[i] if hit is None or B[i][2] > hit[2] else hit
-                i += 1
-            if hit is None:
-                unknown += 1
-            elif hit[1] >= w - late // 2:
-                shared += 1
-            else:
-                alone += 1
-                j = bisect.bisect_right(plant, w) - 1
-                if j >= 0:
-                    plant_gap.append((plant[j] - d) / 1e3)
-        print(f"  {a} at or above its p99 {p99 / 1e3:.1f} us: {shared} shared with {b} (it woke late too), "
-              f"{alone} {a}'s alone ({b} woke on time inside the window), {unknown} with no {b} deadline inside")
-        if plant_gap:
-            plant_gap.sort()
-            print(f"    for those alone, the emulator's last wake-up before {a}'s wake, relative to {a}'s deadline (us): "
-                  + " ".join(f"{g:.0f}" for g in plant_gap))
+            df, wf = fl[j]
+            if w - d > 300_000 and wf - df > 300_000:
+                both += 1
+                first += wf < w
+        print(f"  {i} and {f} ({(phase[i] - phase[f]) % period / 1e3:.0f} us before it): both > 300 us late "
+              f"{both} times, the floor woke first {first} of them")
 
 
 if __name__ == "__main__":
