@@ -258,6 +258,36 @@ fn status_kib(key: &str) -> Option<u64> {
 
 const PLANT_THREAD: &str = "bench-plant";
 
+/// The floor's process, stopped (SIGTERM: it prints its figures and exits) when dropped, so
+/// an early error of the bench never leaves it running.
+struct Floor(std::process::Child);
+
+impl Floor {
+    fn stop(&mut self) {
+        // SAFETY: kill takes a pid and a signal number; the child is ours and not yet reaped.
+        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
+    }
+
+    /// Stops the floor and waits for it; an error unless it exited 0.
+    fn finish(mut self) -> anyhow::Result<()> {
+        self.stop();
+        let st = self.0.wait().context("waiting for the floor")?;
+        if !st.success() {
+            bail!("the floor exited with {st}");
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Floor {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            self.stop();
+            let _ = self.0.wait();
+        }
+    }
+}
+
 fn main() -> std::process::ExitCode {
     match bench() {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -381,7 +411,7 @@ fn bench() -> anyhow::Result<()> {
             .stdout(std::fs::File::create(out).with_context(|| format!("{}", out.display()))?)
             .spawn()
             .with_context(|| format!("starting the floor {}", bin.display()))?;
-        floor_child = Some(child);
+        floor_child = Some(Floor(child));
     }
     let warmup = Duration::from_secs_f64((a.duration_s / 10.0).clamp(1.0, 5.0));
     std::thread::sleep(warmup);
@@ -402,13 +432,8 @@ fn bench() -> anyhow::Result<()> {
     let cpu1 = cpu_ticks_except(PLANT_THREAD)?;
     let hwm_kib = status_kib("VmHWM:").context("no VmHWM in /proc/self/status")?;
     stop.store(true, Ordering::Release);
-    if let Some(mut child) = floor_child {
-        // SAFETY: kill takes a pid and a signal number; the child is ours and not yet reaped.
-        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
-        let st = child.wait().context("waiting for the floor")?;
-        if !st.success() {
-            bail!("the floor exited with {st}");
-        }
+    if let Some(floor) = floor_child {
+        floor.finish()?;
     }
     let report = daemon
         .join()
