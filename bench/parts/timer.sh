@@ -254,6 +254,9 @@ for name, tag, rate_name, group, ogoal, pgoal in [
     timing(f"timer.vm.{tag}", group, imcd, b, rate_name, ogoal, pgoal)
     env[f"floor_bucketed.vm.{tag}"] = f"p50 {b['p50_bucket_us']} us, p99 {b['p99_bucket_us']} us, p99.9 {b['p999_bucket_us']} us"
     env[f"vm.{name}.imcd_state_at_end"] = str(line.get("state"))
+    env[f"vm.{name}.floor_phase"] = (
+        f"imcd's deadlines at {proc['imcd_phase_ns']:.0f} ns mod the period, the floor's at {proc['floor_phase_ns']:.0f} ns"
+        if "floor_phase_ns" in proc else "the floor at its own phase (imcd's deadline was not read)")
     if name == "vmload":
         fig("timer.vm.load100hz.kernel_drops", group, "frames dropped by the kernel before imcd read them (SO_MEMINFO, whole run)",
             line.get("rx_kernel_drops"), "frames", None)

@@ -118,11 +118,14 @@ phase() { # phase NAME RATE_HZ DURATION_S LOAD(0|1)
     # deadline is read exactly from the kernel: the next hrtimer its loop thread arms (ftrace).
     local period=$((1000000000 / rate)) imcd_phase="" floor_phase=()
     if [[ ${BENCH_FLOOR_PHASE:-imcd} == imcd ]]; then
-        imcd_phase=$(loop_deadline_phase "$imcd" "$period") || {
-            echo "vm.sh: $name: could not read imcd's loop deadline" >&2
-            return 1
-        }
-        floor_phase=($(((imcd_phase - 50000 + period) % period)))
+        if imcd_phase=$(loop_deadline_phase "$imcd" "$period"); then
+            floor_phase=($(((imcd_phase - 50000 + period) % period)))
+        else
+            # No tracefs (a host with vcan, not the VM): the floor at its own phase, said in
+            # the JSON (no floor_phase_ns in NAME.proc).
+            echo "vm.sh: $name: imcd's loop deadline not readable (tracefs); the floor runs at its own phase" >&2
+            imcd_phase=""
+        fi
     fi
     "${rt[@]}" "$TOOLS/bare_loop" "$period" 3600 "${floor_phase[@]}" >"$OUT/$name.bare.json" &
     local bare=$!
