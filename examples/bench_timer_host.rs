@@ -476,3 +476,43 @@ fn bench() -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stamps(t_ns: &[u64]) -> CmdStamps {
+        let s = CmdStamps {
+            t_ns: std::array::from_fn(|_| AtomicU64::new(0)),
+            n: AtomicU64::new(0),
+        };
+        for &t in t_ns {
+            s.record(t);
+        }
+        s
+    }
+
+    const P: u64 = 10_000_000;
+
+    #[test]
+    fn the_floor_phase_is_the_earliest_send_even_across_the_wrap() {
+        // Sends 50-240 us after a deadline at phase 100 us: the earliest is 150 us.
+        let t: Vec<u64> = (0..CMD_STAMPS as u64)
+            .map(|k| 7 * P + k * P + 100_000 + 50_000 + (k * 37 % 10) * 19_000)
+            .collect();
+        assert_eq!(stamps(&t).earliest_phase_ns(P), Some(150_000));
+        // Deadlines at phase P - 100 us: sends on both sides of the wrap; the earliest is
+        // before it (P - 60 us), not the smallest phase value (20 us).
+        let mut t: Vec<u64> = (0..CMD_STAMPS as u64)
+            .map(|k| 3 * P + k * P + P - 100_000 + 120_000)
+            .collect();
+        t[5] = 9 * P + P - 60_000;
+        assert_eq!(stamps(&t).earliest_phase_ns(P), Some(P - 60_000));
+    }
+
+    #[test]
+    fn no_phase_until_every_stamp_is_in() {
+        let t: Vec<u64> = (0..CMD_STAMPS as u64 - 1).map(|k| k * P).collect();
+        assert_eq!(stamps(&t).earliest_phase_ns(P), None);
+    }
+}
