@@ -16,7 +16,7 @@
 //! the loop's phase: the disturbances of a wake-up are phase-locked (the emulator's step, the
 //! VM's QEMU), so a floor at another phase of the period sees other interference. The phase is
 //! taken from the first ACTUATOR_CMD send stamps (the in-memory bus stamps at send: deadline +
-//! lateness + compute), the floor ticking 100 us before the earliest of them; it runs from
+//! lateness + compute), the floor ticking 150 us before the earliest of them; it runs from
 //! then to the end of the loop and writes its JSON line to FILE.
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -396,10 +396,10 @@ fn bench() -> anyhow::Result<()> {
             }
             std::thread::sleep(Duration::from_millis(2));
         };
-        // The earliest send is the deadline plus the best lateness and compute (37-90 us
-        // measured here): 100 us before it puts the floor's deadline just before imcd's, so it
+        // The earliest send is the deadline plus the best lateness and compute (37-110 us
+        // measured here): 150 us before it puts the floor's deadline just before imcd's, so it
         // never waits for imcd's compute, and a stall delaying both adds little to it.
-        let margin_ns = 100_000 % period_ns;
+        let margin_ns = 150_000 % period_ns;
         let floor_phase = (cmd_phase + period_ns - margin_ns) % period_ns;
         phases = (Some(cmd_phase), Some(floor_phase));
         let child = std::process::Command::new(bin)

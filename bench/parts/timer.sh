@@ -12,7 +12,7 @@
 #   run AT THE SAME TIME as imcd in every phase (the host is shared and its load changes from
 #   minute to minute: one after the other would compare different loads; both loops are tiny
 #   next to what else runs, so they barely disturb each other), and AT THE SAME PHASE: its
-#   deadlines just before imcd's (VM: 50 us; host: 100 us before imcd's earliest command). What delays a wake-up is
+#   deadlines just before imcd's (VM: 50 us; host: 150 us before imcd's earliest command). What delays a wake-up is
 #   phase-locked (the emulator's step, QEMU descheduled after the VM's busy moment), and two
 #   loops at different phases of the period measured p99s up to 2x apart (BENCHMARKS.md,
 #   "Timer lateness: profile"). BENCH_FLOOR_PHASE=free: the floor one period after its own
@@ -186,8 +186,8 @@ env = {
     "floor": "bench/timer/bare_loop.c at the same rate, run at the same time as imcd in each phase (shared host: "
              "a run one after the other would see another load), "
              + ("at imcd's phase (interference is phase-locked): deadlines just before imcd's "
-                "(VM: 50 us before imcd-loop's deadline, read from its hrtimer in the kernel; host: 100 us before the earliest "
-                "of the first 20 ACTUATOR_CMD send stamps, i.e. 10-60 us before the deadline); "
+                "(VM: 50 us before imcd-loop's deadline, read from its hrtimer in the kernel; host: 150 us before the earliest "
+                "of the first 20 ACTUATOR_CMD send stamps, i.e. 40-110 us before the deadline); "
                 if os.environ.get("BENCH_FLOOR_PHASE", "imcd") == "imcd" else
                 "at its own phase (BENCH_FLOOR_PHASE=free: one period after its start); ")
              + "from imcd's first commands to its end on the host, from "
