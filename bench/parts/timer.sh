@@ -53,7 +53,10 @@ rm -rf "$WORK"
 mkdir -p "$WORK/vm" "$WORK/tools"
 log "building examples/bench_timer_host (release) and the C tools"
 T_BUILD=$(date +%s.%N)
-CARGO_TARGET_DIR=$TGT cargo build --release --quiet --bins --example bench_timer_host
+# Two runs: built with the example, the binaries would get the dev-dependencies' features
+# (scripts/bench), and not be the imcd that scripts/package ships.
+CARGO_TARGET_DIR=$TGT cargo build --release --quiet --bins
+CARGO_TARGET_DIR=$TGT cargo build --release --quiet --example bench_timer_host
 gcc -O2 -Wall -o "$WORK/tools/bare_loop" bench/timer/bare_loop.c -lm
 gcc -O2 -Wall -o "$WORK/tools/notify_exec" bench/timer/notify_exec.c
 PRE=()
@@ -201,7 +204,7 @@ env = {
             "wrong CRC) all at once, plus a busy loop at nice 19 in the VM, started once imcd sent its first command and the "
             "emulator was started; nothing extra on the host (2 cores shared by other work: the other helpers' VMs load it anyway)",
     "host_load_before": load_before,
-    "build_s": f"{build_s} (cargo build --release --bins --example bench_timer_host + gcc; included in seconds)",
+    "build_s": f"{build_s} (cargo build --release --bins, then --example bench_timer_host, + gcc; included in seconds)",
     "cpu": "utime + stime over the measuring window / wall time (CLK_TCK ticks); host: the daemon's threads in the example "
            "process (not the emulator's); VM: the whole imcd and imcd-plant processes",
 }
