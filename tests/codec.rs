@@ -455,11 +455,21 @@ fn a_float_signal_carrying_nan_or_infinity_is_out_of_range() {
     .expect("fixture");
     let m = dbc.message("MUXED").expect("m");
     let f1 = m.signal_index("F1").expect("F1");
-    assert_eq!(m.signals()[f1].range(), None, "the fixture's F1 declares no range");
+    assert_eq!(
+        m.signals()[f1].range(),
+        None,
+        "the fixture's F1 declares no range"
+    );
     let good = dbc
         .encode_named(
             "MUXED",
-            &[("MUX", 1.0), ("COMMON", 7.0), ("A1", -2.25), ("B1", 9.0), ("F1", 1.5)],
+            &[
+                ("MUX", 1.0),
+                ("COMMON", 7.0),
+                ("A1", -2.25),
+                ("B1", 9.0),
+                ("F1", 1.5),
+            ],
             0,
         )
         .expect("encode page 1");

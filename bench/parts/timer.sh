@@ -226,8 +226,11 @@ g = "Cost on the host at 100 Hz (in-memory bus)"
 j = host["host100"][0]
 fig("timer.host.100hz.imcd.cpu", g, f"imcd CPU time (daemon threads, over {j['cpu_window_s']:.0f} s)",
     round(j["cpu_pct_of_core"], 3), "% of a core", None, None, {"value_max": 1})
-fig("timer.host.100hz.imcd.rss", g, "peak RSS (VmHWM) of the example process: imcd with mlockall as shipped, and the emulator thread",
-    round(j["vmhwm_kib"] / 1024, 2), "MiB", None, None, {"value_max": 10})
+# Not imcd's own figure (the goal is judged on imcd in the VM, below): the example process also
+# holds the emulator thread and none of imcd's main() set-up (small default stacks, one malloc
+# arena), so this is an upper bound.
+fig("timer.host.100hz.imcd.rss", g, "peak RSS (VmHWM) of the example process: imcd's loop with mlockall as shipped, the emulator thread, not imcd's main() (an upper bound; the goal is judged in the VM)",
+    round(j["vmhwm_kib"] / 1024, 2), "MiB")
 ticks = j["ticks_counted"]
 fig("timer.host.100hz.imcd.allocs_per_tick", g,
     f"heap allocations per tick on the loop thread after start (counting allocator, {j['allocs_loop_thread']} in {ticks} ticks)",

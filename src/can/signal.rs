@@ -280,16 +280,7 @@ impl SignalCodec {
     pub(crate) fn extract_padded(&self, buf: &[u8; PADDED]) -> u64 {
         let l = self.layout;
         match l.word_shift {
-            Some(sh) => {
-                let at = usize::from(l.first_byte);
-                let mut w = [0u8; 8];
-                w.copy_from_slice(&buf[at..at + 8]);
-                let word = match self.byte_order {
-                    ByteOrder::LittleEndian => u64::from_le_bytes(w),
-                    ByteOrder::BigEndian => u64::from_be_bytes(w),
-                };
-                (word >> sh) & mask(self.size)
-            }
+            Some(sh) => (self.read_word(buf, usize::from(l.first_byte)) >> sh) & mask(self.size),
             None => self.extract(buf),
         }
     }
@@ -302,21 +293,28 @@ impl SignalCodec {
         match l.word_shift {
             Some(sh) => {
                 let at = usize::from(l.first_byte);
-                let mut w = [0u8; 8];
-                w.copy_from_slice(&buf[at..at + 8]);
                 let field = mask(self.size) << sh;
                 let value = (raw & mask(self.size)) << sh;
+                let word = (self.read_word(buf, at) & !field) | value;
                 let bytes = match self.byte_order {
-                    ByteOrder::LittleEndian => {
-                        ((u64::from_le_bytes(w) & !field) | value).to_le_bytes()
-                    }
-                    ByteOrder::BigEndian => {
-                        ((u64::from_be_bytes(w) & !field) | value).to_be_bytes()
-                    }
+                    ByteOrder::LittleEndian => word.to_le_bytes(),
+                    ByteOrder::BigEndian => word.to_be_bytes(),
                 };
                 buf[at..at + 8].copy_from_slice(&bytes);
             }
             None => self.insert(buf, raw),
+        }
+    }
+
+    /// The 8 bytes from `at` as one integer in the signal's byte order (`at + 8 <= 64`, as
+    /// [`Layout::word_shift`] ensures).
+    #[inline(always)]
+    fn read_word(&self, buf: &[u8; PADDED], at: usize) -> u64 {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(&buf[at..at + 8]);
+        match self.byte_order {
+            ByteOrder::LittleEndian => u64::from_le_bytes(w),
+            ByteOrder::BigEndian => u64::from_be_bytes(w),
         }
     }
 

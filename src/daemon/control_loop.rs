@@ -503,19 +503,10 @@ impl ControlLoop {
     /// went out and encodes IMCD_STATUS when due.
     pub fn complete(&mut self, c: TickCommand) -> TickOutput {
         self.open_tick = false;
-        let TickCommand {
-            actuator,
-            applied,
-            now_ns,
-            health,
-            safety: out,
-            inputs: snap,
-            requested_effort,
-            structure_refused,
-        } = c;
+        let (out, snap) = (c.safety, c.inputs);
         if out.engaged_now {
             self.y0 = snap.speed_mps;
-            self.u0 = applied;
+            self.u0 = c.applied;
             // The reference starts at rest at the measured speed, whatever the set speed.
             if let Some(s) = &mut self.shaper {
                 let start = if snap.speed_mps.is_finite() {
@@ -527,20 +518,20 @@ impl ControlLoop {
             }
             self.controllers.engage();
         } else if self.computed && out.state == State::Active {
-            self.controllers.commit(applied - self.u0);
+            self.controllers.commit(c.applied - self.u0);
         }
-        let status = if self.status_due(now_ns) {
-            self.encode_status(&out, &snap, health, now_ns)
+        let status = if self.status_due(c.now_ns) {
+            self.encode_status(&out, &snap, c.health, c.now_ns)
         } else {
             None
         };
         TickOutput {
-            actuator,
+            actuator: c.actuator,
             status,
             safety: out,
             inputs: snap,
-            requested_effort,
-            structure_refused,
+            requested_effort: c.requested_effort,
+            structure_refused: c.structure_refused,
         }
     }
 
