@@ -413,25 +413,9 @@ fn named_api_round_trips() {
 
 #[test]
 fn multiplexed_fixture_decodes_only_the_selected_page() {
-    let dbc = imcd::can::Dbc::from_file(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/fixtures/dbc/motorola_mux.dbc"
-    ))
-    .expect("fixture");
+    let dbc = mux_fixture();
     let m = dbc.message("MUXED").expect("m");
-    let f = dbc
-        .encode_named(
-            "MUXED",
-            &[
-                ("MUX", 1.0),
-                ("COMMON", 7.0),
-                ("A1", -2.25),
-                ("B1", 9.0),
-                ("F1", 1.5),
-            ],
-            0,
-        )
-        .expect("encode page 1");
+    let f = mux_page1(&dbc);
     let (_, vals) = dbc.decode_named(&f).expect("decode");
     let names: Vec<&str> = vals.iter().map(|(n, _)| *n).collect();
     assert_eq!(names, ["MUX", "COMMON", "A1", "B1", "F1"]);
@@ -448,11 +432,7 @@ fn multiplexed_fixture_decodes_only_the_selected_page() {
 // it as a good value (validity judges out-of-range frames invalid).
 #[test]
 fn a_float_signal_carrying_nan_or_infinity_is_out_of_range() {
-    let dbc = imcd::can::Dbc::from_file(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/fixtures/dbc/motorola_mux.dbc"
-    ))
-    .expect("fixture");
+    let dbc = mux_fixture();
     let m = dbc.message("MUXED").expect("m");
     let f1 = m.signal_index("F1").expect("F1");
     assert_eq!(
@@ -460,19 +440,7 @@ fn a_float_signal_carrying_nan_or_infinity_is_out_of_range() {
         None,
         "the fixture's F1 declares no range"
     );
-    let good = dbc
-        .encode_named(
-            "MUXED",
-            &[
-                ("MUX", 1.0),
-                ("COMMON", 7.0),
-                ("A1", -2.25),
-                ("B1", 9.0),
-                ("F1", 1.5),
-            ],
-            0,
-        )
-        .expect("encode page 1");
+    let good = mux_page1(&dbc);
     let mut out = vec![0.0; m.signals().len()];
     assert_eq!(m.unpack(&good, &mut out).unwrap().out_of_range, None);
     for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
@@ -482,4 +450,29 @@ fn a_float_signal_carrying_nan_or_infinity_is_out_of_range() {
         let info = m.unpack(&f, &mut out).unwrap();
         assert_eq!(info.out_of_range, Some(f1), "{bad}");
     }
+}
+
+/// The multiplexed fixture DBC (Motorola signals, a float, pages 0-2).
+fn mux_fixture() -> imcd::can::Dbc {
+    imcd::can::Dbc::from_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/dbc/motorola_mux.dbc"
+    ))
+    .expect("fixture")
+}
+
+/// A page-1 MUXED frame of the fixture: COMMON 7, A1 -2.25, B1 9, F1 1.5.
+fn mux_page1(dbc: &imcd::can::Dbc) -> imcd::can::Frame {
+    dbc.encode_named(
+        "MUXED",
+        &[
+            ("MUX", 1.0),
+            ("COMMON", 7.0),
+            ("A1", -2.25),
+            ("B1", 9.0),
+            ("F1", 1.5),
+        ],
+        0,
+    )
+    .expect("encode page 1")
 }
