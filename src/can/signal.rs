@@ -476,8 +476,8 @@ impl SignalCodec {
 /// every f64 is an integer already. NaN and infinities are refused before this is reached.
 #[inline]
 fn round_half_away(x: f64) -> f64 {
-    const EXACT: f64 = 4_503_599_627_370_496.0; // 2^52
-                                                // NaN never gets here (to_raw refuses it first); it would come back unchanged.
+    // 2^52. NaN never gets here (to_raw refuses it first); it would come back unchanged.
+    const EXACT: f64 = 4_503_599_627_370_496.0;
     if x.is_nan() || x.abs() >= EXACT {
         return x;
     }
@@ -529,6 +529,17 @@ mod tests {
             comment: None,
             layout: Layout::new(start, u64::from(size), order, len).expect("fits"),
             decimals: Some(0),
+        }
+    }
+
+    /// A reproducible stream of test bits (xorshift64).
+    fn xorshift(seed: u64) -> impl FnMut() -> u64 {
+        let mut state = seed;
+        move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
         }
     }
 
@@ -627,13 +638,7 @@ mod tests {
     // DBC definition by the closed-form layouts above).
     #[test]
     fn word_path_matches_byte_loop_for_every_layout() {
-        let mut state = 0x9E37_79B9_7F4A_7C15u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut next = xorshift(0x9E37_79B9_7F4A_7C15);
         let mut words = 0;
         for order in [ByteOrder::LittleEndian, ByteOrder::BigEndian] {
             for size in 1..=64u8 {
@@ -697,11 +702,9 @@ mod tests {
             -1e300,
             f64::MIN_POSITIVE,
         ]);
-        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = xorshift(0x2545_F491_4F6C_DD1D);
         for _ in 0..200_000 {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
+            let state = next();
             let mag = 10f64.powi((state % 19) as i32 - 3);
             let x = ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * mag;
             xs.extend([x, x.trunc() + 0.5, x.trunc() - 0.5]);

@@ -273,31 +273,37 @@ fn the_release_at_shutdown_stops_once_the_command_is_safe() {
     assert_eq!(ticks, 0, "ticked although the command was already safe");
 }
 
-// The run-time thread's split tick (command, send, complete) sends what `tick` sends, frame for
-// frame, through engaging, holding and a set-speed change: `complete` finishes the period
-// (the controller's update, the status frame) as `tick` does, and changes nothing already sent.
+// The run-time thread's split tick (command, send, complete): `complete` never changes the
+// command already sent (the rig checks it each step), the loop stays Active, and `complete` is
+// what advances the controller. With the set speed as a step and the sensors fixed, `r` and `y`
+// are the same every period, so the command moves only because the controller's state does
+// (a `complete` that dropped the update would send the same command every period).
 #[test]
-fn the_split_tick_sends_what_tick_sends() {
-    let (mut whole, mut split) = (rig(), rig());
+fn the_split_tick_keeps_the_sent_command_and_advances_the_controller() {
+    let mut split = rig_with(&[("IMCD_SETPOINT__PROFILE", "step")]);
     split.split = true;
-    whole.engage(22.0);
     split.engage(22.0);
     let mut throttles = Vec::new();
-    for k in 0..400 {
-        if k == 200 {
-            whole.set_speed_mps = 24.0;
-            split.set_speed_mps = 24.0;
-        }
-        let (a, b) = (whole.step(), split.step());
-        assert_eq!(a.actuator, b.actuator, "step {k}");
-        assert_eq!(a.status, b.status, "step {k}");
-        assert_eq!(b.safety.state, State::Active, "step {k}");
-        let (_, v) = split.decode(&b.actuator);
+    for k in 0..200 {
+        let out = split.step();
+        assert_eq!(out.safety.state, State::Active, "step {k}");
+        let (_, v) = split.decode(&out.actuator);
         throttles.push(v.iter().find(|(n, _)| n == "THROTTLE_PCT").unwrap().1);
     }
-    // The controller ran: its command moved.
-    let (lo, hi) = throttles
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(l, h), &t| (l.min(t), h.max(t)));
-    assert!(hi - lo > 1.0, "throttle {lo}..{hi}");
+    let moved = throttles.windows(2).filter(|w| w[0] != w[1]).count();
+    assert!(
+        moved > 100,
+        "the command moved in {moved} of 199 periods: {throttles:?}"
+    );
+}
+
+// A second `command` before the first one's `complete` would lose the controller's update of
+// that period: debug builds stop on it.
+#[test]
+#[cfg(debug_assertions)]
+#[should_panic(expected = "command() twice without complete()")]
+fn a_command_without_its_complete_is_caught() {
+    let mut r = rig();
+    let _first = r.lp.command(r.t_ns, LoopHealth::OK);
+    let _second = r.lp.command(r.t_ns + PERIOD_NS, LoopHealth::OK);
 }
