@@ -54,10 +54,7 @@ fn wheelspin_on_ice_exits_2_with_the_word_and_the_point() {
         "--duration",
         "10",
     ]);
-    let stderr = text(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
-    assert!(stderr.contains("WHEELSPIN at v 5 m/s"), "{stderr}");
-    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    exits_2_with_one_line_saying(&out, "WHEELSPIN at v 5 m/s");
 }
 
 #[test]
@@ -71,10 +68,7 @@ fn a_point_the_road_cannot_carry_is_refused_in_one_line() {
         "--surface",
         "ice",
     ]);
-    let stderr = text(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
-    assert!(stderr.contains("cannot carry"), "{stderr}");
-    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    exits_2_with_one_line_saying(&out, "cannot carry");
 }
 
 #[test]
@@ -173,4 +167,12 @@ fn robust_realistic_names_the_failing_points_and_exits_2() {
     let v: serde_json::Value = serde_json::from_slice(&ok.stdout).unwrap();
     assert_eq!(v["all_ok"], true);
     assert_eq!(v["points"][0]["verdict"]["verdict"], "OK");
+}
+
+/// Exit status 2 and a single stderr line that contains `what`.
+fn exits_2_with_one_line_saying(out: &std::process::Output, what: &str) {
+    let stderr = text(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains(what), "{stderr}");
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
 }

@@ -172,6 +172,21 @@ impl Preset {
 }
 
 impl DesignSpec {
+    /// The design in one line, as the realistic-plant reports head their output:
+    /// `2dof eq3.2 lambda=1.19 lambda_d=2 model=full rate=100 Hz anti-windup=...`.
+    pub fn one_line(&self) -> String {
+        format!(
+            "{} {} lambda={} lambda_d={} model={} rate={} Hz anti-windup={}",
+            self.structure,
+            self.qd_rule,
+            self.lambda,
+            self.lambda_d,
+            self.model,
+            self.rate_hz,
+            self.anti_windup
+        )
+    }
+
     /// The plant in the loop, in words: the named model, or the coefficients.
     pub fn plant_label(&self) -> String {
         match (&self.plant_num, &self.plant_den) {

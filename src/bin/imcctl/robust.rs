@@ -168,14 +168,8 @@ fn run_realistic(args: &Args) -> anyhow::Result<i32> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
-            "design: {} {} lambda={} lambda_d={} model={} rate={} Hz anti-windup={}; plant: realistic (default vehicle, shaped for eq 4.9 at 20 m/s)",
-            spec.structure,
-            spec.qd_rule,
-            spec.lambda,
-            spec.lambda_d,
-            spec.model,
-            spec.rate_hz,
-            spec.anti_windup
+            "design: {}; plant: realistic (default vehicle, shaped for eq 4.9 at 20 m/s)",
+            spec.one_line()
         );
         print!("{report}");
     }

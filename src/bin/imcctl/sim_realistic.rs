@@ -177,16 +177,7 @@ fn print_summary(
 ) {
     let figs = &run.figures;
     let vf = &run.vehicle;
-    println!(
-        "{} {} lambda={} lambda_d={} model={} rate={} Hz anti-windup={}; plant: realistic",
-        spec.structure,
-        spec.qd_rule,
-        spec.lambda,
-        spec.lambda_d,
-        spec.model,
-        spec.rate_hz,
-        spec.anti_windup
-    );
+    println!("{}; plant: realistic", spec.one_line());
     let p = &vehicle.params;
     println!(
         "vehicle: {} ({} kg shaped at {} m/s, {:?}-wheel drive, {}); point: {}",
